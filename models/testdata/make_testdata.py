@@ -1,0 +1,33 @@
+"""Writes the tiny TorchScript modules the server's unit tests load (``affine.pt``).
+
+Run with the project's venv: ``.venv/bin/python models/testdata/make_testdata.py``.
+"""
+
+from pathlib import Path
+
+import torch
+
+
+class Affine(torch.nn.Module):
+    """y = x Wᵀ + b, with tanh on the second output: known numbers for a smoke test."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.linear = torch.nn.Linear(3, 2)
+        with torch.no_grad():
+            self.linear.weight.copy_(torch.tensor([[1.0, 2.0, 3.0], [-1.0, 0.0, 1.0]]))
+            self.linear.bias.copy_(torch.tensor([0.5, -0.5]))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = self.linear(x)
+        return torch.stack([y[:, 0], torch.tanh(y[:, 1])], dim=1)
+
+
+def main() -> None:
+    out = Path(__file__).resolve().parent / "affine.pt"
+    torch.jit.script(Affine()).save(str(out))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

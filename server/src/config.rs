@@ -1,0 +1,209 @@
+//! Server configuration: a TOML file, overridden by environment variables and command-line flags
+//! (flags win). Every field has a default, so `graspd serve` runs with no file at all.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::Deserialize;
+
+/// Where TorchScript models run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum DeviceChoice {
+    /// CUDA when libtorch sees a GPU, else the CPU.
+    #[default]
+    Auto,
+    /// Always the CPU.
+    Cpu,
+    /// The first CUDA device; startup fails when there is none.
+    Cuda,
+}
+
+/// How log lines are written to stderr.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum LogFormat {
+    /// Human-readable lines.
+    #[default]
+    Text,
+    /// One JSON object a line, for log collectors.
+    Json,
+}
+
+/// The whole configuration of `graspd serve`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// gRPC listen address.
+    pub listen: SocketAddr,
+    /// Prometheus `/metrics` listen address; `None` turns the exporter off.
+    pub metrics_listen: Option<SocketAddr>,
+    /// Largest request or response message, bytes.
+    pub max_message_bytes: usize,
+    /// Calls served at once across all connections; more are refused with RESOURCE_EXHAUSTED.
+    pub concurrency_limit: usize,
+    /// Deadline of a unary call when the client sets none (a shorter client deadline wins).
+    pub request_timeout_secs: f64,
+    /// How long shutdown waits for in-flight calls before it stops anyway.
+    pub shutdown_grace_secs: f64,
+    /// Folder of TorchScript models and their manifests.
+    pub models_dir: PathBuf,
+    /// Folder of built-in robot descriptions (`robots.toml` and the files it names).
+    pub robots_dir: PathBuf,
+    /// Where models run.
+    pub device: DeviceChoice,
+    /// Log line format.
+    pub log_format: LogFormat,
+    /// Log filter in `tracing` syntax, e.g. `info` or `graspd=debug`.
+    pub log_level: String,
+}
+
+/// The message size limit the service is designed for: large full-frame clouds fit.
+pub const DEFAULT_MAX_MESSAGE_BYTES: usize = 64 * 1024 * 1024;
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            listen: SocketAddr::from(([0, 0, 0, 0], 50051)),
+            metrics_listen: Some(SocketAddr::from(([0, 0, 0, 0], 9090))),
+            max_message_bytes: DEFAULT_MAX_MESSAGE_BYTES,
+            concurrency_limit: 64,
+            request_timeout_secs: 30.0,
+            shutdown_grace_secs: 30.0,
+            models_dir: PathBuf::from("models"),
+            robots_dir: PathBuf::from("robots"),
+            device: DeviceChoice::Auto,
+            log_format: LogFormat::Text,
+            log_level: "info".to_owned(),
+        }
+    }
+}
+
+/// A configuration that cannot be used, with the field and the reason.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML for this configuration.
+    #[error("config file {path}: {source}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// Why, with the line.
+        source: Box<toml::de::Error>,
+    },
+    /// A value is out of range.
+    #[error("config field `{field}`: {problem}")]
+    Invalid {
+        /// The field's name as written in the file.
+        field: &'static str,
+        /// What is wrong.
+        problem: String,
+    },
+}
+
+impl Config {
+    /// Reads a TOML file; fields it leaves out keep their defaults.
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::from_toml(&text).map_err(|source| ConfigError::Parse {
+            path: path.to_owned(),
+            source: Box::new(source),
+        })
+    }
+
+    /// Parses TOML text.
+    pub fn from_toml(text: &str) -> Result<Self, toml::de::Error> {
+        toml::from_str(text)
+    }
+
+    /// Checks the values no type can: limits that must be positive and finite.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let invalid = |field, problem: &str| ConfigError::Invalid {
+            field,
+            problem: problem.to_owned(),
+        };
+        if self.max_message_bytes < 4 * 1024 * 1024 {
+            return Err(invalid("max_message_bytes", "must be at least 4 MiB (4194304)"));
+        }
+        if self.max_message_bytes > u32::MAX as usize {
+            return Err(invalid("max_message_bytes", "must fit in 32 bits (gRPC frame length)"));
+        }
+        if self.concurrency_limit == 0 {
+            return Err(invalid("concurrency_limit", "must be at least 1"));
+        }
+        for (field, secs) in [
+            ("request_timeout_secs", self.request_timeout_secs),
+            ("shutdown_grace_secs", self.shutdown_grace_secs),
+        ] {
+            if !(secs.is_finite() && secs > 0.0) {
+                return Err(invalid(field, "must be a positive number of seconds"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The unary-call deadline.
+    pub fn request_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.request_timeout_secs)
+    }
+
+    /// The shutdown grace period.
+    pub fn shutdown_grace(&self) -> Duration {
+        Duration::from_secs_f64(self.shutdown_grace_secs)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_is_the_default() {
+        assert_eq!(Config::from_toml("").unwrap(), Config::default());
+    }
+
+    #[test]
+    fn fields_override_defaults() {
+        let config = Config::from_toml(
+            "listen = \"127.0.0.1:6000\"\nconcurrency_limit = 3\ndevice = \"cpu\"\nlog_format = \"json\"",
+        )
+        .unwrap();
+        assert_eq!(config.listen, "127.0.0.1:6000".parse().unwrap());
+        assert_eq!(config.concurrency_limit, 3);
+        assert_eq!(config.device, DeviceChoice::Cpu);
+        assert_eq!(config.log_format, LogFormat::Json);
+        assert_eq!(config.max_message_bytes, DEFAULT_MAX_MESSAGE_BYTES);
+    }
+
+    #[test]
+    fn unknown_fields_are_refused() {
+        let err = Config::from_toml("listen_addr = \"127.0.0.1:1\"").unwrap_err();
+        assert!(err.to_string().contains("listen_addr"), "{err}");
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let config = Config {
+            concurrency_limit: 0,
+            ..Config::default()
+        };
+        let err = config.validate().unwrap_err();
+        assert!(err.to_string().contains("concurrency_limit"), "{err}");
+        let config = Config {
+            request_timeout_secs: f64::NAN,
+            ..Config::default()
+        };
+        assert!(config.validate().unwrap_err().to_string().contains("request_timeout_secs"));
+    }
+}

@@ -1,0 +1,206 @@
+//! TorchScript modules loaded through tch, and the registry of the models a server serves.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use super::{LearnedError, Manifest};
+
+/// A TorchScript module on a device, evaluated on 2-D `f32` batches.
+pub struct TorchModel {
+    name: String,
+    module: tch::CModule,
+    device: tch::Device,
+}
+
+impl std::fmt::Debug for TorchModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TorchModel")
+            .field("name", &self.name)
+            .field("device", &self.device)
+            .finish_non_exhaustive()
+    }
+}
+
+impl TorchModel {
+    /// Loads a TorchScript file onto a device, in evaluation mode.
+    pub fn load(name: &str, path: &Path, device: tch::Device) -> Result<Self, LearnedError> {
+        let mut module =
+            tch::CModule::load_on_device(path, device).map_err(|err| LearnedError::Load {
+                path: path.to_owned(),
+                reason: err.to_string(),
+            })?;
+        module.set_eval();
+        Ok(Self {
+            name: name.to_owned(),
+            module,
+            device,
+        })
+    }
+
+    /// Runs the module on `rows` rows of `cols` values (row-major) and returns its output
+    /// flattened row-major, with the number of values per output row.
+    pub fn forward(
+        &self,
+        field: &'static str,
+        input: &[f32],
+        rows: usize,
+        cols: usize,
+    ) -> Result<(Vec<f32>, usize), LearnedError> {
+        let expected = rows.saturating_mul(cols);
+        if input.len() != expected || rows == 0 {
+            return Err(LearnedError::Shape {
+                field,
+                expected,
+                got: input.len(),
+                rows,
+                cols,
+            });
+        }
+        let failed = |err: tch::TchError| LearnedError::Inference {
+            model: self.name.clone(),
+            reason: err.to_string(),
+        };
+        let shape = [i64::try_from(rows).unwrap_or(i64::MAX), i64::try_from(cols).unwrap_or(i64::MAX)];
+        let output = tch::no_grad(|| -> Result<tch::Tensor, tch::TchError> {
+            let batch = tch::Tensor::f_from_slice(input)?.f_reshape(shape)?.f_to_device(self.device)?;
+            self.module.forward_ts(&[batch])
+        })
+        .map_err(failed)?;
+        let output = output
+            .f_to_device(tch::Device::Cpu)
+            .and_then(|t| t.f_to_kind(tch::Kind::Float))
+            .and_then(|t| t.f_contiguous())
+            .map_err(failed)?;
+        let values = output.numel();
+        let flat: Vec<f32> = Vec::<f32>::try_from(output.f_flatten(0, -1).map_err(failed)?)
+            .map_err(failed)?;
+        let out_cols = values / rows;
+        if out_cols * rows != values {
+            return Err(LearnedError::Inference {
+                model: self.name.clone(),
+                reason: format!("output of {values} values does not split into {rows} rows"),
+            });
+        }
+        Ok((flat, out_cols))
+    }
+
+    /// The device it runs on.
+    pub fn device(&self) -> tch::Device {
+        self.device
+    }
+}
+
+/// A loaded model with its manifest.
+#[derive(Debug)]
+pub struct LoadedModel {
+    /// What the manifest says.
+    pub manifest: Manifest,
+    /// The manifest's text, as ListModels returns it.
+    pub manifest_text: String,
+    /// The module.
+    pub model: TorchModel,
+}
+
+/// Every model found in the models folder, by name.
+#[derive(Debug, Default)]
+pub struct ModelRegistry {
+    models: BTreeMap<String, Arc<LoadedModel>>,
+}
+
+impl ModelRegistry {
+    /// Loads every `*.toml` manifest in `dir` and the TorchScript file it names. A missing folder
+    /// is an empty registry; a broken manifest or model is an error (a server must not start
+    /// half-configured).
+    pub fn load_dir(dir: &Path, device: tch::Device) -> Result<Self, LearnedError> {
+        let mut registry = Self::default();
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return Ok(registry);
+        };
+        let mut manifests: Vec<PathBuf> = entries
+            .filter_map(Result::ok)
+            .map(|entry| entry.path())
+            .filter(|path| path.extension().is_some_and(|ext| ext == "toml"))
+            .collect();
+        manifests.sort();
+        for path in manifests {
+            let (manifest, manifest_text) = Manifest::read(&path)?;
+            let file = path.parent().unwrap_or(dir).join(&manifest.file);
+            let model = TorchModel::load(&manifest.name, &file, device)?;
+            if registry.models.contains_key(&manifest.name) {
+                return Err(LearnedError::Load {
+                    path,
+                    reason: format!("a second model is named `{}`", manifest.name),
+                });
+            }
+            registry.models.insert(
+                manifest.name.clone(),
+                Arc::new(LoadedModel {
+                    manifest,
+                    manifest_text,
+                    model,
+                }),
+            );
+        }
+        Ok(registry)
+    }
+
+    /// The model of this name.
+    pub fn get(&self, name: &str) -> Option<Arc<LoadedModel>> {
+        self.models.get(name).cloned()
+    }
+
+    /// All models, by name.
+    pub fn iter(&self) -> impl Iterator<Item = &Arc<LoadedModel>> {
+        self.models.values()
+    }
+
+    /// The names, for error messages.
+    pub fn names(&self) -> Vec<&str> {
+        self.models.keys().map(String::as_str).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn testdata(name: &str) -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/testdata").join(name)
+    }
+
+    /// The smoke module made by `models/testdata/make_testdata.py`: y = x·Wᵀ + b with
+    /// W = [[1, 2, 3], [-1, 0, 1]] and b = [0.5, -0.5], then tanh on the second output.
+    #[test]
+    fn torchscript_smoke_module_gives_known_output() {
+        let model = TorchModel::load("affine", &testdata("affine.pt"), tch::Device::Cpu).unwrap();
+        let input = [1.0_f32, 2.0, 3.0, 0.0, -1.0, 0.5];
+        let (output, cols) = model.forward("input", &input, 2, 3).unwrap();
+        assert_eq!(cols, 2);
+        let expected = [
+            1.0 + 4.0 + 9.0 + 0.5,
+            (-1.0_f32 + 3.0 - 0.5).tanh(),
+            -2.0 + 1.5 + 0.5,
+            (0.5_f32 - 0.5).tanh(),
+        ];
+        for (got, want) in output.iter().zip(expected) {
+            assert!((got - want).abs() < 1e-6, "{output:?} vs {expected:?}");
+        }
+    }
+
+    #[test]
+    fn wrong_shape_names_the_field() {
+        let model = TorchModel::load("affine", &testdata("affine.pt"), tch::Device::Cpu).unwrap();
+        let err = model.forward("observations", &[1.0, 2.0], 1, 3).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "observations: expected 3 values (1 rows of 3), got 2"
+        );
+    }
+
+    #[test]
+    fn missing_model_file_is_a_load_error() {
+        let err = TorchModel::load("x", &testdata("nope.pt"), tch::Device::Cpu).unwrap_err();
+        assert!(matches!(err, LearnedError::Load { .. }), "{err}");
+    }
+}

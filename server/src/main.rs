@@ -1,0 +1,201 @@
+//! The `graspd` binary: `graspd serve` runs the service; `graspd health` asks a running server's
+//! gRPC health service (the container HEALTHCHECK); `graspd --version` reports the build.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context as _;
+use clap::{Args, Parser, Subcommand};
+use graspd::config::{Config, DeviceChoice, LogFormat};
+
+#[derive(Debug, Parser)]
+#[command(name = "graspd", about = "Grasp-planning service for robot cells", disable_version_flag = true)]
+struct Cli {
+    /// Print the version, the libtorch version and whether CUDA is available.
+    #[arg(short = 'V', long = "version")]
+    version: bool,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Serve the gRPC API.
+    Serve(ServeArgs),
+    /// Ask a running server's health service; exits 0 when it is SERVING.
+    Health(HealthArgs),
+}
+
+/// Flags and environment variables override the TOML file field by field.
+#[derive(Debug, Args)]
+struct ServeArgs {
+    /// TOML configuration file.
+    #[arg(long, short, env = "GRASPD_CONFIG")]
+    config: Option<PathBuf>,
+    /// gRPC listen address.
+    #[arg(long, env = "GRASPD_LISTEN")]
+    listen: Option<SocketAddr>,
+    /// Prometheus /metrics listen address, or `off`.
+    #[arg(long, env = "GRASPD_METRICS_LISTEN")]
+    metrics_listen: Option<String>,
+    /// Largest request or response message, bytes.
+    #[arg(long, env = "GRASPD_MAX_MESSAGE_BYTES")]
+    max_message_bytes: Option<usize>,
+    /// Calls served at once; more are refused with RESOURCE_EXHAUSTED.
+    #[arg(long, env = "GRASPD_CONCURRENCY_LIMIT")]
+    concurrency_limit: Option<usize>,
+    /// Deadline of a unary call, seconds.
+    #[arg(long, env = "GRASPD_REQUEST_TIMEOUT_SECS")]
+    request_timeout_secs: Option<f64>,
+    /// How long shutdown waits for in-flight calls, seconds.
+    #[arg(long, env = "GRASPD_SHUTDOWN_GRACE_SECS")]
+    shutdown_grace_secs: Option<f64>,
+    /// Folder of TorchScript models and manifests.
+    #[arg(long, env = "GRASPD_MODELS_DIR")]
+    models_dir: Option<PathBuf>,
+    /// Folder of built-in robots.
+    #[arg(long, env = "GRASPD_ROBOTS_DIR")]
+    robots_dir: Option<PathBuf>,
+    /// Where models run.
+    #[arg(long, env = "GRASPD_DEVICE")]
+    device: Option<DeviceChoice>,
+    /// Log line format.
+    #[arg(long, env = "GRASPD_LOG_FORMAT")]
+    log_format: Option<LogFormat>,
+    /// Log filter, e.g. `info` or `graspd=debug`.
+    #[arg(long, env = "GRASPD_LOG")]
+    log_level: Option<String>,
+}
+
+#[derive(Debug, Args)]
+struct HealthArgs {
+    /// The server's address.
+    #[arg(long, default_value = "http://127.0.0.1:50051", env = "GRASPD_ADDRESS")]
+    address: String,
+    /// The service to ask about; empty means the whole server.
+    #[arg(long, default_value = "")]
+    service: String,
+    /// Give up after this many seconds.
+    #[arg(long, default_value_t = 3.0)]
+    timeout_secs: f64,
+}
+
+impl ServeArgs {
+    fn into_config(self) -> anyhow::Result<Config> {
+        let mut config = match &self.config {
+            Some(path) => Config::from_file(path)?,
+            None => Config::default(),
+        };
+        if let Some(listen) = self.listen {
+            config.listen = listen;
+        }
+        if let Some(metrics) = self.metrics_listen {
+            config.metrics_listen = match metrics.as_str() {
+                "off" | "" => None,
+                addr => Some(
+                    addr.parse()
+                        .with_context(|| format!("--metrics-listen: `{addr}` is not an address or `off`"))?,
+                ),
+            };
+        }
+        macro_rules! set {
+            ($($field:ident),*) => { $(if let Some(value) = self.$field { config.$field = value; })* };
+        }
+        set!(
+            max_message_bytes,
+            concurrency_limit,
+            request_timeout_secs,
+            shutdown_grace_secs,
+            models_dir,
+            robots_dir,
+            device,
+            log_format,
+            log_level
+        );
+        config.validate()?;
+        Ok(config)
+    }
+}
+
+fn init_logging(config: &Config) -> anyhow::Result<()> {
+    let filter = tracing_subscriber::EnvFilter::try_new(&config.log_level)
+        .with_context(|| format!("log_level: `{}` is not a valid filter", config.log_level))?;
+    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    let installed = match config.log_format {
+        LogFormat::Text => builder.try_init(),
+        LogFormat::Json => builder.json().flatten_event(true).try_init(),
+    };
+    installed.map_err(|err| anyhow::anyhow!("cannot install logger: {err}"))
+}
+
+fn version_text() -> String {
+    format!(
+        "graspd {} (libtorch {}, CUDA available: {})",
+        env!("CARGO_PKG_VERSION"),
+        graspd::learned::LIBTORCH_VERSION,
+        if graspd::learned::cuda_available() { "yes" } else { "no" }
+    )
+}
+
+async fn health(args: HealthArgs) -> anyhow::Result<bool> {
+    use tonic_health::pb::health_check_response::ServingStatus;
+    use tonic_health::pb::health_client::HealthClient;
+    let timeout = Duration::from_secs_f64(args.timeout_secs.max(0.001));
+    let channel = tonic::transport::Endpoint::from_shared(args.address.clone())
+        .with_context(|| format!("--address: `{}` is not a URI", args.address))?
+        .connect_timeout(timeout)
+        .timeout(timeout)
+        .connect()
+        .await
+        .with_context(|| format!("cannot connect to {}", args.address))?;
+    let response = HealthClient::new(channel)
+        .check(tonic_health::pb::HealthCheckRequest {
+            service: args.service.clone(),
+        })
+        .await
+        .with_context(|| format!("health check of `{}` at {}", args.service, args.address))?;
+    let status = ServingStatus::try_from(response.into_inner().status).unwrap_or(ServingStatus::Unknown);
+    writeln_stdout(status.as_str_name())?;
+    Ok(status == ServingStatus::Serving)
+}
+
+fn writeln_stdout(text: &str) -> anyhow::Result<()> {
+    use std::io::Write as _;
+    let mut stdout = std::io::stdout().lock();
+    writeln!(stdout, "{text}").context("stdout")
+}
+
+fn main() -> anyhow::Result<std::process::ExitCode> {
+    let cli = Cli::parse();
+    if cli.version {
+        writeln_stdout(&version_text())?;
+        return Ok(std::process::ExitCode::SUCCESS);
+    }
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .thread_name("graspd-rt")
+        .build()
+        .context("tokio runtime")?;
+    match cli.command {
+        None => {
+            writeln_stdout(&version_text())?;
+            writeln_stdout("usage: graspd serve | graspd health | graspd --help")?;
+            Ok(std::process::ExitCode::from(2))
+        }
+        Some(Command::Serve(args)) => {
+            let config = args.into_config()?;
+            init_logging(&config)?;
+            runtime.block_on(graspd::server::serve(config, graspd::server::termination_signal()))?;
+            Ok(std::process::ExitCode::SUCCESS)
+        }
+        Some(Command::Health(args)) => {
+            let serving = runtime.block_on(health(args))?;
+            Ok(if serving {
+                std::process::ExitCode::SUCCESS
+            } else {
+                std::process::ExitCode::FAILURE
+            })
+        }
+    }
+}

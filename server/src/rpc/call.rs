@@ -1,0 +1,364 @@
+//! The call layer around every gRPC method: admission under a global concurrency limit
+//! (RESOURCE_EXHAUSTED past it), the unary deadline (DEADLINE_EXCEEDED), the codes tonic's own
+//! codec produces mapped onto graspd's documented set, and per-method Prometheus metrics
+//! (`graspd_rpc_requests_total{method,code}`, `graspd_rpc_duration_seconds{method}`,
+//! `graspd_rpc_in_flight`).
+
+use std::convert::Infallible;
+use std::future::Future;
+use std::pin::Pin;
+use std::sync::Arc;
+use std::task::{Context, Poll};
+use std::time::{Duration, Instant};
+
+use http_body::{Body as HttpBody, Frame, SizeHint};
+use tokio::sync::{OwnedSemaphorePermit, Semaphore};
+use tonic::body::Body;
+use tonic::{Code, Status};
+use tower::{Layer, Service};
+
+/// Metric: calls answered, by method and gRPC code.
+pub const REQUESTS_TOTAL: &str = "graspd_rpc_requests_total";
+/// Metric: call duration in seconds (until the last byte of the response), by method.
+pub const DURATION_SECONDS: &str = "graspd_rpc_duration_seconds";
+/// Metric: calls being served now.
+pub const IN_FLIGHT: &str = "graspd_rpc_in_flight";
+
+/// Methods never refused for load or cut by the deadline: a load balancer's health probe must
+/// see the truth while the server is busy.
+const EXEMPT_PREFIXES: [&str; 3] = [
+    "/grpc.health.v1.Health/",
+    "/grpc.reflection.v1.ServerReflection/",
+    "/grpc.reflection.v1alpha.ServerReflection/",
+];
+
+/// Settings of the call layer.
+#[derive(Debug, Clone)]
+pub struct CallLimits {
+    /// Calls served at once.
+    pub concurrency_limit: usize,
+    /// Deadline of a unary call when the client's `grpc-timeout` is longer or absent.
+    pub request_timeout: Duration,
+    /// The configured message limit, quoted in the error for oversized requests.
+    pub max_message_bytes: usize,
+}
+
+/// A tower layer applying [`CallLimits`] and recording metrics.
+#[derive(Debug, Clone)]
+pub struct CallLayer {
+    shared: Arc<Shared>,
+}
+
+#[derive(Debug)]
+struct Shared {
+    limits: CallLimits,
+    permits: Arc<Semaphore>,
+}
+
+impl CallLayer {
+    /// A layer with these limits.
+    pub fn new(limits: CallLimits) -> Self {
+        let permits = Arc::new(Semaphore::new(limits.concurrency_limit));
+        Self {
+            shared: Arc::new(Shared { limits, permits }),
+        }
+    }
+}
+
+impl<S> Layer<S> for CallLayer {
+    type Service = CallService<S>;
+
+    fn layer(&self, inner: S) -> Self::Service {
+        CallService {
+            inner,
+            shared: Arc::clone(&self.shared),
+        }
+    }
+}
+
+/// The service [`CallLayer`] wraps around the router.
+#[derive(Debug, Clone)]
+pub struct CallService<S> {
+    inner: S,
+    shared: Arc<Shared>,
+}
+
+type BoxFuture<T> = Pin<Box<dyn Future<Output = T> + Send + 'static>>;
+
+impl<S, B> Service<http::Request<B>> for CallService<S>
+where
+    S: Service<http::Request<B>, Response = http::Response<Body>, Error = Infallible>
+        + Clone
+        + Send
+        + 'static,
+    S::Future: Send + 'static,
+    B: Send + 'static,
+{
+    type Response = http::Response<Body>;
+    type Error = Infallible;
+    type Future = BoxFuture<Result<Self::Response, Infallible>>;
+
+    fn poll_ready(&mut self, cx: &mut Context<'_>) -> Poll<Result<(), Self::Error>> {
+        self.inner.poll_ready(cx)
+    }
+
+    fn call(&mut self, request: http::Request<B>) -> Self::Future {
+        let method = request.uri().path().trim_start_matches('/').to_owned();
+        let exempt = EXEMPT_PREFIXES
+            .iter()
+            .any(|prefix| request.uri().path().starts_with(prefix));
+        let limits = self.shared.limits.clone();
+        let deadline = client_timeout(request.headers())
+            .map_or(limits.request_timeout, |client| client.min(limits.request_timeout));
+        let permit = if exempt {
+            Admission::Exempt
+        } else {
+            match Arc::clone(&self.shared.permits).try_acquire_owned() {
+                Ok(permit) => Admission::Admitted(permit),
+                Err(_) => Admission::Refused,
+            }
+        };
+        // The clone is the one that was made ready (tower's Clone-and-swap idiom).
+        let clone = self.inner.clone();
+        let mut inner = std::mem::replace(&mut self.inner, clone);
+        Box::pin(async move {
+            let start = Instant::now();
+            let permit = match permit {
+                Admission::Refused => {
+                    let status = Status::resource_exhausted(format!(
+                        "server busy: {} calls in flight, the configured concurrency_limit; retry with backoff",
+                        limits.concurrency_limit
+                    ));
+                    return Ok(observe(status.into_http(), method, start, None));
+                }
+                Admission::Admitted(permit) => Some(permit),
+                Admission::Exempt => None,
+            };
+            metrics::gauge!(IN_FLIGHT).increment(1.0);
+            let response = if exempt {
+                inner.call(request).await
+            } else {
+                match tokio::time::timeout(deadline, inner.call(request)).await {
+                    Ok(response) => response,
+                    Err(_) => Ok(Status::deadline_exceeded(format!(
+                        "{method} did not finish within its deadline of {:.3} s",
+                        deadline.as_secs_f64()
+                    ))
+                    .into_http()),
+                }
+            };
+            let response = match response {
+                Ok(response) => normalise(response, limits.max_message_bytes),
+                Err(never) => match never {},
+            };
+            Ok(observe(response, method, start, permit))
+        })
+    }
+}
+
+enum Admission {
+    Admitted(OwnedSemaphorePermit),
+    Refused,
+    Exempt,
+}
+
+/// Maps tonic's codec status for an oversized request (OUT_OF_RANGE) onto RESOURCE_EXHAUSTED,
+/// the code the gRPC specification gives it, with the configured limit named.
+fn normalise(response: http::Response<Body>, max_message_bytes: usize) -> http::Response<Body> {
+    match Status::from_header_map(response.headers()) {
+        Some(status)
+            if status.code() == Code::OutOfRange
+                && status.message().contains("decoded message length too large") =>
+        {
+            Status::resource_exhausted(format!(
+                "request message too large: {} (max_message_bytes = {max_message_bytes})",
+                status
+                    .message()
+                    .trim_start_matches("Error, decoded message length too large: ")
+            ))
+            .into_http()
+        }
+        _ => response,
+    }
+}
+
+/// Wraps the response body so the call is counted once, with the code from the trailers-only
+/// headers or from the trailers, and the permit is held until the last byte is sent.
+fn observe(
+    response: http::Response<Body>,
+    method: String,
+    start: Instant,
+    permit: Option<OwnedSemaphorePermit>,
+) -> http::Response<Body> {
+    let (parts, body) = response.into_parts();
+    let code = Status::from_header_map(&parts.headers).map(|status| status.code());
+    let observed = ObservedBody {
+        inner: body,
+        record: Some(Record {
+            method,
+            start,
+            code,
+            counted_in_flight: permit.is_some(),
+        }),
+        _permit: permit,
+    };
+    http::Response::from_parts(parts, Body::new(observed))
+}
+
+struct Record {
+    method: String,
+    start: Instant,
+    code: Option<Code>,
+    counted_in_flight: bool,
+}
+
+impl Record {
+    fn finish(self, code: Code) {
+        let code_name = code_name(code);
+        metrics::counter!(REQUESTS_TOTAL, "method" => self.method.clone(), "code" => code_name)
+            .increment(1);
+        metrics::histogram!(DURATION_SECONDS, "method" => self.method)
+            .record(self.start.elapsed().as_secs_f64());
+        if self.counted_in_flight {
+            metrics::gauge!(IN_FLIGHT).decrement(1.0);
+        }
+    }
+}
+
+struct ObservedBody {
+    inner: Body,
+    record: Option<Record>,
+    _permit: Option<OwnedSemaphorePermit>,
+}
+
+impl HttpBody for ObservedBody {
+    type Data = bytes::Bytes;
+    type Error = Status;
+
+    fn poll_frame(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+    ) -> Poll<Option<Result<Frame<Self::Data>, Self::Error>>> {
+        let polled = Pin::new(&mut self.inner).poll_frame(cx);
+        match &polled {
+            Poll::Ready(Some(Ok(frame))) => {
+                if let Some(trailers) = frame.trailers_ref() {
+                    let code = Status::from_header_map(trailers).map(|status| status.code());
+                    if let Some(record) = self.record.take() {
+                        record.finish(code.unwrap_or(Code::Ok));
+                    }
+                }
+            }
+            Poll::Ready(Some(Err(_))) => {
+                if let Some(record) = self.record.take() {
+                    record.finish(Code::Internal);
+                }
+            }
+            Poll::Ready(None) => {
+                if let Some(record) = self.record.take() {
+                    let code = record.code.unwrap_or(Code::Ok);
+                    record.finish(code);
+                }
+            }
+            Poll::Pending => {}
+        }
+        polled
+    }
+
+    fn is_end_stream(&self) -> bool {
+        self.inner.is_end_stream()
+    }
+
+    fn size_hint(&self) -> SizeHint {
+        self.inner.size_hint()
+    }
+}
+
+impl Drop for ObservedBody {
+    fn drop(&mut self) {
+        // Dropped before the end: the client went away, or the headers carried the status.
+        if let Some(record) = self.record.take() {
+            let code = record.code.unwrap_or(Code::Cancelled);
+            record.finish(code);
+        }
+    }
+}
+
+/// The gRPC name of a status code, as the metrics label it.
+pub fn code_name(code: Code) -> &'static str {
+    match code {
+        Code::Ok => "OK",
+        Code::Cancelled => "CANCELLED",
+        Code::Unknown => "UNKNOWN",
+        Code::InvalidArgument => "INVALID_ARGUMENT",
+        Code::DeadlineExceeded => "DEADLINE_EXCEEDED",
+        Code::NotFound => "NOT_FOUND",
+        Code::AlreadyExists => "ALREADY_EXISTS",
+        Code::PermissionDenied => "PERMISSION_DENIED",
+        Code::ResourceExhausted => "RESOURCE_EXHAUSTED",
+        Code::FailedPrecondition => "FAILED_PRECONDITION",
+        Code::Aborted => "ABORTED",
+        Code::OutOfRange => "OUT_OF_RANGE",
+        Code::Unimplemented => "UNIMPLEMENTED",
+        Code::Internal => "INTERNAL",
+        Code::Unavailable => "UNAVAILABLE",
+        Code::DataLoss => "DATA_LOSS",
+        Code::Unauthenticated => "UNAUTHENTICATED",
+    }
+}
+
+/// The client's `grpc-timeout` header: digits and a unit (H, M, S, m, u, n).
+fn client_timeout(headers: &http::HeaderMap) -> Option<Duration> {
+    let value = headers.get("grpc-timeout")?.to_str().ok()?;
+    let split = value.len().checked_sub(1)?;
+    let (digits, unit) = (value.get(..split)?, value.get(split..)?);
+    let amount: u64 = digits.parse().ok()?;
+    Some(match unit {
+        "H" => Duration::from_secs(amount.saturating_mul(3600)),
+        "M" => Duration::from_secs(amount.saturating_mul(60)),
+        "S" => Duration::from_secs(amount),
+        "m" => Duration::from_millis(amount),
+        "u" => Duration::from_micros(amount),
+        "n" => Duration::from_nanos(amount),
+        _ => return None,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_grpc_timeout() {
+        let mut headers = http::HeaderMap::new();
+        assert_eq!(client_timeout(&headers), None);
+        for (value, expected) in [
+            ("5S", Duration::from_secs(5)),
+            ("250m", Duration::from_millis(250)),
+            ("2M", Duration::from_secs(120)),
+            ("7u", Duration::from_micros(7)),
+        ] {
+            headers.insert("grpc-timeout", http::HeaderValue::from_static(value));
+            assert_eq!(client_timeout(&headers), Some(expected), "{value}");
+        }
+        headers.insert("grpc-timeout", http::HeaderValue::from_static("12x"));
+        assert_eq!(client_timeout(&headers), None);
+        headers.insert("grpc-timeout", http::HeaderValue::from_static("S"));
+        assert_eq!(client_timeout(&headers), None);
+    }
+
+    #[test]
+    fn oversized_request_becomes_resource_exhausted() {
+        let status = Status::out_of_range(
+            "Error, decoded message length too large: found 70000000 bytes, the limit is: 67108864 bytes",
+        );
+        let mapped = normalise(status.into_http(), 67_108_864);
+        let mapped = Status::from_header_map(mapped.headers()).unwrap();
+        assert_eq!(mapped.code(), Code::ResourceExhausted);
+        assert!(mapped.message().contains("found 70000000 bytes"), "{}", mapped.message());
+        assert!(mapped.message().contains("max_message_bytes"), "{}", mapped.message());
+        // Other OUT_OF_RANGE answers are left as they are.
+        let other = normalise(Status::out_of_range("joint 3 beyond limit").into_http(), 1);
+        assert_eq!(Status::from_header_map(other.headers()).unwrap().code(), Code::OutOfRange);
+    }
+}

@@ -1,0 +1,120 @@
+//! The gRPC layer: the generated `graspd.v1` types, the `GraspPlanner` service implementation,
+//! conversions between protobuf and domain types, and error-to-status mapping. Handlers are
+//! thin: validate and convert the request once, call the domain, convert the answer.
+
+pub mod call;
+mod status;
+
+use std::sync::Arc;
+
+use tonic::{Request, Response, Status, Streaming};
+
+use crate::learned::{self, ModelKind, ModelRegistry};
+
+/// The generated protobuf and gRPC code of package `graspd.v1`.
+#[allow(missing_docs, clippy::all, clippy::pedantic, clippy::unwrap_used, clippy::expect_used)]
+pub mod pb {
+    tonic::include_proto!("graspd.v1");
+
+    /// The encoded file descriptor set of `graspd.v1`, served by reflection.
+    pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("graspd_descriptor");
+}
+
+pub use status::{invalid, not_built};
+
+/// What every handler shares: the loaded models and robots.
+#[derive(Debug)]
+pub struct Planner {
+    models: Arc<ModelRegistry>,
+}
+
+impl Planner {
+    /// A planner serving these models.
+    pub fn new(models: Arc<ModelRegistry>) -> Self {
+        Self { models }
+    }
+}
+
+type StreamOf<T> = std::pin::Pin<Box<dyn tokio_stream::Stream<Item = Result<T, Status>> + Send>>;
+
+#[tonic::async_trait]
+impl pb::grasp_planner_server::GraspPlanner for Planner {
+    async fn solve_ik(
+        &self,
+        _request: Request<pb::SolveIkRequest>,
+    ) -> Result<Response<pb::SolveIkResponse>, Status> {
+        Err(not_built("SolveIK", "kinematics"))
+    }
+
+    async fn forward_kinematics(
+        &self,
+        _request: Request<pb::ForwardKinematicsRequest>,
+    ) -> Result<Response<pb::ForwardKinematicsResponse>, Status> {
+        Err(not_built("ForwardKinematics", "kinematics"))
+    }
+
+    async fn register_robot(
+        &self,
+        _request: Request<pb::RegisterRobotRequest>,
+    ) -> Result<Response<pb::RegisterRobotResponse>, Status> {
+        Err(not_built("RegisterRobot", "kinematics"))
+    }
+
+    async fn list_robots(
+        &self,
+        _request: Request<pb::ListRobotsRequest>,
+    ) -> Result<Response<pb::ListRobotsResponse>, Status> {
+        Err(not_built("ListRobots", "kinematics"))
+    }
+
+    async fn plan_grasps(
+        &self,
+        _request: Request<pb::PlanGraspsRequest>,
+    ) -> Result<Response<pb::PlanGraspsResponse>, Status> {
+        Err(not_built("PlanGrasps", "perception and grasp planning"))
+    }
+
+    async fn step_policy(
+        &self,
+        _request: Request<pb::StepPolicyRequest>,
+    ) -> Result<Response<pb::StepPolicyResponse>, Status> {
+        Err(not_built("StepPolicy", "policy serving"))
+    }
+
+    type StreamPolicyStream = StreamOf<pb::PolicyStreamResponse>;
+
+    async fn stream_policy(
+        &self,
+        _request: Request<Streaming<pb::PolicyStreamRequest>>,
+    ) -> Result<Response<Self::StreamPolicyStream>, Status> {
+        Err(not_built("StreamPolicy", "policy serving"))
+    }
+
+    async fn list_models(
+        &self,
+        _request: Request<pb::ListModelsRequest>,
+    ) -> Result<Response<pb::ListModelsResponse>, Status> {
+        let models = self
+            .models
+            .iter()
+            .map(|loaded| {
+                let manifest = &loaded.manifest;
+                pb::ModelInfo {
+                    name: manifest.name.clone(),
+                    kind: match manifest.kind {
+                        ModelKind::GraspQuality => pb::ModelKind::GraspQuality,
+                        ModelKind::Policy => pb::ModelKind::Policy,
+                    }
+                    .into(),
+                    input_dim: u32::try_from(manifest.input_dim).unwrap_or(u32::MAX),
+                    output_dim: u32::try_from(manifest.output_dim).unwrap_or(u32::MAX),
+                    action_low: manifest.action_low.clone(),
+                    action_high: manifest.action_high.clone(),
+                    device: learned::device_name(loaded.model.device()).to_owned(),
+                    manifest: loaded.manifest_text.clone(),
+                }
+            })
+            .collect();
+        Ok(Response::new(pb::ListModelsResponse { models }))
+    }
+}

@@ -1,0 +1,145 @@
+//! Serving: binds the gRPC listener, stacks the call layer, health, reflection and the
+//! `GraspPlanner` service, exports Prometheus metrics, and shuts down gracefully (health turns
+//! NOT_SERVING, in-flight calls drain within the grace period).
+
+use std::future::Future;
+use std::net::SocketAddr;
+use std::sync::Arc;
+
+use anyhow::Context as _;
+use tokio::net::TcpListener;
+use tonic::codec::CompressionEncoding;
+use tonic::transport::Server;
+
+use crate::config::Config;
+use crate::learned::{self, ModelRegistry};
+use crate::rpc::call::{CallLayer, CallLimits, DURATION_SECONDS};
+use crate::rpc::pb::grasp_planner_server::GraspPlannerServer;
+use crate::rpc::{Planner, pb};
+
+/// Buckets of the call-duration histogram, seconds: 100 µs … 30 s.
+const DURATION_BUCKETS: [f64; 14] = [
+    0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1.0, 5.0, 30.0,
+];
+
+/// Installs the Prometheus recorder and serves `/metrics` on `addr`.
+pub fn install_metrics(addr: SocketAddr) -> anyhow::Result<()> {
+    metrics_exporter_prometheus::PrometheusBuilder::new()
+        .with_http_listener(addr)
+        .set_buckets_for_metric(
+            metrics_exporter_prometheus::Matcher::Full(DURATION_SECONDS.to_owned()),
+            &DURATION_BUCKETS,
+        )
+        .context("metrics buckets")?
+        .install()
+        .with_context(|| format!("cannot serve metrics on {addr}"))?;
+    tracing::info!(%addr, "metrics on http://{addr}/metrics");
+    Ok(())
+}
+
+/// Runs the server until `shutdown` resolves, then drains for at most the grace period.
+pub async fn serve(config: Config, shutdown: impl Future<Output = ()> + Send + 'static) -> anyhow::Result<()> {
+    config.validate()?;
+    let device = learned::resolve_device(config.device)?;
+    let models = ModelRegistry::load_dir(&config.models_dir, device)?;
+    tracing::info!(
+        device = learned::device_name(device),
+        models = ?models.names(),
+        models_dir = %config.models_dir.display(),
+        "models loaded"
+    );
+    if let Some(addr) = config.metrics_listen {
+        install_metrics(addr)?;
+    }
+
+    let planner = Planner::new(Arc::new(models));
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health.set_serving::<GraspPlannerServer<Planner>>().await;
+    let reflection_v1 = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .context("reflection service")?;
+    let reflection_v1alpha = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1alpha()
+        .context("reflection service")?;
+    let planner_service = GraspPlannerServer::new(planner)
+        .max_decoding_message_size(config.max_message_bytes)
+        .max_encoding_message_size(config.max_message_bytes)
+        .accept_compressed(CompressionEncoding::Gzip);
+
+    let listener = TcpListener::bind(config.listen)
+        .await
+        .with_context(|| format!("cannot listen on {}", config.listen))?;
+    let local = listener.local_addr().context("listener address")?;
+    tracing::info!(addr = %local, version = env!("CARGO_PKG_VERSION"), "graspd listening on {local}");
+
+    let (drain_tx, drain_rx) = tokio::sync::watch::channel(false);
+    let grace = config.shutdown_grace();
+    let on_signal = async move {
+        shutdown.await;
+        tracing::info!(grace_secs = grace.as_secs_f64(), "shutting down: draining in-flight calls");
+        health.set_not_serving::<GraspPlannerServer<Planner>>().await;
+        // Ignore the error: nobody waits on the grace timer once the server has stopped.
+        let _ = drain_tx.send(true);
+    };
+    let server = Server::builder()
+        .layer(CallLayer::new(CallLimits {
+            concurrency_limit: config.concurrency_limit,
+            request_timeout: config.request_timeout(),
+            max_message_bytes: config.max_message_bytes,
+        }))
+        .add_service(health_service)
+        .add_service(reflection_v1)
+        .add_service(reflection_v1alpha)
+        .add_service(planner_service)
+        .serve_with_incoming_shutdown(
+            tokio_stream::wrappers::TcpListenerStream::new(listener),
+            on_signal,
+        );
+    let grace_timer = async move {
+        let mut drain_rx = drain_rx;
+        while !*drain_rx.borrow() {
+            if drain_rx.changed().await.is_err() {
+                std::future::pending::<()>().await;
+            }
+        }
+        tokio::time::sleep(grace).await;
+    };
+    tokio::select! {
+        result = server => result.context("gRPC server")?,
+        () = grace_timer => tracing::warn!("grace period over: stopping with calls still in flight"),
+    }
+    tracing::info!("stopped");
+    Ok(())
+}
+
+/// Resolves on SIGTERM or SIGINT (Ctrl-C).
+pub async fn termination_signal() {
+    let ctrl_c = async {
+        if let Err(err) = tokio::signal::ctrl_c().await {
+            tracing::error!(%err, "cannot listen for SIGINT");
+            std::future::pending::<()>().await;
+        }
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut signal) => {
+                signal.recv().await;
+            }
+            Err(err) => {
+                tracing::error!(%err, "cannot listen for SIGTERM");
+                std::future::pending::<()>().await;
+            }
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => tracing::info!("SIGINT received"),
+        () = term => tracing::info!("SIGTERM received"),
+    }
+}
