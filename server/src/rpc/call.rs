@@ -134,7 +134,9 @@ where
                 Admission::Admitted(permit) => Some(permit),
                 Admission::Exempt => None,
             };
-            metrics::gauge!(IN_FLIGHT).increment(1.0);
+            if permit.is_some() {
+                metrics::gauge!(IN_FLIGHT).increment(1.0);
+            }
             let response = if exempt {
                 inner.call(request).await
             } else {

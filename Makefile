@@ -1,0 +1,73 @@
+# graspd: the few commands a newcomer needs. `make demo` and `make test` do all their own set-up.
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+# tch builds against the libtorch inside the venv's torch wheel.
+export LIBTORCH_USE_PYTORCH := 1
+export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
+export GRASPD_BIN ?= $(CURDIR)/target/debug/graspd
+CARGO ?= cargo
+
+.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik clean
+
+help:
+	@echo "make demo     start a server, query it, stop it"
+	@echo "make test     every test: cargo tests, clippy, ruff, hadolint, pytest end to end"
+	@echo "make build    debug build of the server (release: make release)"
+	@echo "make proto    regenerate the Python stubs from proto/"
+	@echo "make bench    benchmarks (bench-ik: the IK protocol)"
+
+$(STAMP): client-py/requirements.txt client-py/pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --disable-pip-version-check -q -r client-py/requirements.txt
+	$(PY) -m pip install --disable-pip-version-check -q --no-deps -e client-py
+	@touch $@
+
+venv: $(STAMP)
+
+models/testdata/affine.pt: models/testdata/make_testdata.py $(STAMP)
+	$(PY) models/testdata/make_testdata.py
+
+build: $(STAMP)
+	$(CARGO) build --workspace --all-targets
+
+release: $(STAMP)
+	$(CARGO) build --release -p graspd
+
+proto: $(STAMP)
+	$(PY) -m graspd.protogen
+
+demo: build
+	$(PY) -m graspd.demo
+
+test: test-rust test-python
+
+test-rust: build models/testdata/affine.pt
+	$(CARGO) fmt --all --check
+	$(CARGO) clippy --workspace --all-targets -- -D warnings
+	$(CARGO) test --workspace
+
+test-python: build lint
+	$(PY) -m pytest client-py/tests tests
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check client-py tests
+	$(VENV)/bin/hadolint Dockerfile
+
+fmt: $(STAMP)
+	$(CARGO) fmt --all
+	$(VENV)/bin/ruff check --fix client-py tests
+
+bench: bench-ik
+
+bench-ik: $(STAMP)
+	$(CARGO) bench -p graspd-kinematics --bench ik_protocol
+
+clean:
+	$(CARGO) clean
+	rm -rf $(VENV)

@@ -1,0 +1,101 @@
+"""``graspctl``: the graspd command line (health, reflection, robots, models, …)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+from graspd.client import DEFAULT_ADDRESS, Client
+from graspd.errors import GraspdError
+
+
+def _print(text: str) -> None:
+    sys.stdout.write(text + "\n")
+
+
+def _health(client: Client, args: argparse.Namespace) -> int:
+    status = client.health(args.service)
+    _print(status)
+    return 0 if status == "SERVING" else 1
+
+
+def _services(client: Client, args: argparse.Namespace) -> int:
+    services = client.services()
+    if args.json:
+        _print(json.dumps(services))
+        return 0
+    for name, methods in sorted(services.items()):
+        _print(name)
+        for method in methods:
+            _print(f"  {method}")
+    return 0
+
+
+def _robots(client: Client, args: argparse.Namespace) -> int:
+    robots = client.list_robots()
+    if args.json:
+        _print(json.dumps([{"name": r.name, "dof": r.dof, "base_link": r.base_link,
+                            "tip_link": r.tip_link, "analytic_ik": r.analytic_ik,
+                            "builtin": r.builtin} for r in robots]))
+        return 0
+    for robot in robots:
+        solver = "analytic+numerical" if robot.analytic_ik else "numerical"
+        origin = "built-in" if robot.builtin else "registered"
+        _print(f"{robot.name:<16} {robot.dof} DoF  {robot.base_link} -> {robot.tip_link}  "
+               f"IK: {solver}  ({origin})")
+    if not robots:
+        _print("(no robots)")
+    return 0
+
+
+def _models(client: Client, args: argparse.Namespace) -> int:
+    models = client.list_models()
+    for model in models:
+        _print(f"{model.name:<24} {model.kind:<14} in {model.input_dim} out {model.output_dim}"
+               f"  on {model.device}")
+    if not models:
+        _print("(no models loaded)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="graspctl", description="Talk to a graspd server.")
+    parser.add_argument(
+        "--address",
+        default=os.environ.get("GRASPD_ADDRESS", DEFAULT_ADDRESS),
+        help=f"server address host:port (default $GRASPD_ADDRESS or {DEFAULT_ADDRESS})",
+    )
+    parser.add_argument("--timeout", type=float, default=30.0, help="deadline per call, s")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    health = commands.add_parser("health", help="the server's health status")
+    health.add_argument("--service", default="", help="one service (default: the whole server)")
+    health.set_defaults(run=_health)
+
+    services = commands.add_parser("services", help="services and methods, from reflection")
+    services.add_argument("--json", action="store_true")
+    services.set_defaults(run=_services)
+
+    robots = commands.add_parser("robots", help="the robots the server knows")
+    robots.add_argument("--json", action="store_true")
+    robots.set_defaults(run=_robots)
+
+    models = commands.add_parser("models", help="the models the server has loaded")
+    models.set_defaults(run=_models)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    with Client(args.address, timeout=args.timeout) as client:
+        try:
+            return int(args.run(client, args))
+        except GraspdError as error:
+            sys.stderr.write(f"graspctl: {error}\n")
+            return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
