@@ -1,0 +1,56 @@
+# graspd container image.
+#   builder: installs torch 2.13.0 (the libtorch tch 0.26 links against) and builds the release
+#            binary with libtorch's libraries collected next to it;
+#   runtime: the binary, only the shared libraries it links, models/ and robots/, non-root.
+# Build: docker build -t graspd .   (or: podman build -t graspd .)
+
+ARG RUST_IMAGE=rust:1.95-bookworm
+ARG RUNTIME_IMAGE=debian:bookworm-slim
+
+FROM ${RUST_IMAGE} AS builder
+# hadolint ignore=DL3008
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends python3-venv \
+ && rm -rf /var/lib/apt/lists/*
+# Extra pip flags, e.g. an index that serves CPU-only torch wheels for a smaller image.
+ARG PIP_EXTRA_ARGS=""
+RUN python3 -m venv /opt/torch \
+ && /opt/torch/bin/pip install --no-cache-dir ${PIP_EXTRA_ARGS} torch==2.13.0
+ENV LIBTORCH_USE_PYTORCH=1 \
+    PATH=/opt/torch/bin:${PATH}
+WORKDIR /src
+COPY Cargo.toml Cargo.lock clippy.toml ./
+COPY proto ./proto
+COPY server ./server
+RUN cargo build --release --locked -p graspd
+# The binary finds its libraries through its rpath $ORIGIN/../lib/graspd.
+SHELL ["/bin/bash", "-o", "pipefail", "-c"]
+RUN mkdir -p /out/bin /out/lib/graspd \
+ && cp target/release/graspd /out/bin/ \
+ && ldd target/release/graspd \
+    | awk '$2 == "=>" && $3 ~ /^\/opt\/torch\// { print $3 }' \
+    | xargs -r -I{} cp -L {} /out/lib/graspd/ \
+ && env -i /out/bin/graspd --version
+
+FROM ${RUNTIME_IMAGE} AS runtime
+# hadolint ignore=DL3008
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends libstdc++6 ca-certificates \
+ && rm -rf /var/lib/apt/lists/* \
+ && useradd --system --uid 10001 --home-dir /opt/graspd --shell /usr/sbin/nologin graspd
+COPY --from=builder /out/bin/graspd /usr/local/bin/graspd
+COPY --from=builder /out/lib/graspd /usr/local/lib/graspd
+WORKDIR /opt/graspd
+COPY models ./models
+COPY robots ./robots
+USER 10001
+ENV GRASPD_LISTEN=0.0.0.0:50051 \
+    GRASPD_METRICS_LISTEN=0.0.0.0:9090 \
+    GRASPD_MODELS_DIR=/opt/graspd/models \
+    GRASPD_ROBOTS_DIR=/opt/graspd/robots \
+    GRASPD_LOG_FORMAT=json
+EXPOSE 50051 9090
+HEALTHCHECK --interval=10s --timeout=3s --start-period=20s --retries=3 \
+  CMD ["graspd", "health", "--address", "http://127.0.0.1:50051"]
+ENTRYPOINT ["graspd"]
+CMD ["serve"]
