@@ -6,5 +6,6 @@
 
 pub mod config;
 pub mod learned;
+pub mod robots;
 pub mod rpc;
 pub mod server;

@@ -13,6 +13,7 @@ use tonic::transport::Server;
 
 use crate::config::Config;
 use crate::learned::{self, ModelRegistry};
+use crate::robots::RobotRegistry;
 use crate::rpc::call::{CallLayer, CallLimits, DURATION_SECONDS};
 use crate::rpc::pb::grasp_planner_server::GraspPlannerServer;
 use crate::rpc::{Planner, pb};
@@ -52,7 +53,10 @@ pub async fn serve(config: Config, shutdown: impl Future<Output = ()> + Send + '
         install_metrics(addr)?;
     }
 
-    let planner = Planner::new(Arc::new(models));
+    let robots = RobotRegistry::with_builtins(&config.robots_dir)
+        .with_context(|| format!("robots_dir {}", config.robots_dir.display()))?;
+    tracing::info!(robots = ?robots.names(), robots_dir = %config.robots_dir.display(), "robots loaded");
+    let planner = Planner::new(Arc::new(models), Arc::new(robots));
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<GraspPlannerServer<Planner>>().await;
     let reflection_v1 = tonic_reflection::server::Builder::configure()

@@ -7,8 +7,11 @@ import json
 import os
 import sys
 
+import numpy as np
+
 from graspd.client import DEFAULT_ADDRESS, Client
 from graspd.errors import GraspdError
+from graspd.geometry import matrix_from_quaternion
 
 
 def _print(text: str) -> None:
@@ -60,6 +63,30 @@ def _models(client: Client, args: argparse.Namespace) -> int:
     return 0
 
 
+def _fk(client: Client, args: argparse.Namespace) -> int:
+    pose = client.forward_kinematics(args.robot, args.joints)
+    _print(json.dumps({"robot": args.robot, "tcp_in_base": pose.round(9).tolist()}))
+    return 0
+
+
+def _ik(client: Client, args: argparse.Namespace) -> int:
+    target = np.eye(4)
+    target[:3, :3] = matrix_from_quaternion(args.quat)
+    target[:3, 3] = args.xyz
+    [result] = client.solve_ik(args.robot, target, mode=args.mode, all_solutions=args.all,
+                               seed=args.seed)
+    _print(json.dumps({
+        "status": result.status,
+        "solver": result.solver,
+        "solutions": result.solutions.round(9).tolist(),
+        "position_errors": result.position_errors.tolist(),
+        "orientation_errors": result.orientation_errors.tolist(),
+        "elapsed_us": result.elapsed_us,
+        "message": result.message,
+    }))
+    return 0 if result.solved else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="graspctl", description="Talk to a graspd server.")
     parser.add_argument(
@@ -81,6 +108,21 @@ def build_parser() -> argparse.ArgumentParser:
     robots = commands.add_parser("robots", help="the robots the server knows")
     robots.add_argument("--json", action="store_true")
     robots.set_defaults(run=_robots)
+
+    fk = commands.add_parser("fk", help="forward kinematics: TCP pose of a joint configuration")
+    fk.add_argument("robot")
+    fk.add_argument("joints", type=float, nargs="+", help="joint positions, rad or m")
+    fk.set_defaults(run=_fk)
+
+    ik = commands.add_parser("ik", help="inverse kinematics of a TCP pose in the base frame")
+    ik.add_argument("robot")
+    ik.add_argument("--xyz", type=float, nargs=3, required=True, metavar=("X", "Y", "Z"))
+    ik.add_argument("--quat", type=float, nargs=4, default=[0.0, 0.0, 0.0, 1.0],
+                    metavar=("QX", "QY", "QZ", "QW"), help="orientation (x, y, z, w)")
+    ik.add_argument("--mode", choices=["auto", "analytic", "numerical"], default="auto")
+    ik.add_argument("--all", action="store_true", help="every solution, not only the best")
+    ik.add_argument("--seed", type=float, nargs="+", help="seed configuration")
+    ik.set_defaults(run=_ik)
 
     models = commands.add_parser("models", help="the models the server has loaded")
     models.set_defaults(run=_models)

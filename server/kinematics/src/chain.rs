@@ -472,3 +472,100 @@ pub fn pose_error(base_from_a: &Isometry3<f64>, base_from_b: &Isometry3<f64>) ->
     let orientation = 2.0 * a_from_b.imag().norm().atan2(a_from_b.w.abs());
     (position, orientation)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dh::DhTable;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn builtins() -> Vec<crate::BuiltinRobot> {
+        crate::load_builtin_robots(concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots")).unwrap()
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for robot in builtins() {
+            let chain = &robot.chain;
+            for _ in 0..20 {
+                let q = chain.random_configuration(&mut rng);
+                let jacobian = chain.jacobian(&q);
+                let pose = chain.fk(&q);
+                let h = 1e-6;
+                for j in 0..chain.dof() {
+                    let mut plus = q.as_slice().to_vec();
+                    plus[j] += h;
+                    let mut minus = q.as_slice().to_vec();
+                    minus[j] -= h;
+                    let pose_plus = chain.fk_values(&plus);
+                    let pose_minus = chain.fk_values(&minus);
+                    let linear = (pose_plus.translation.vector - pose_minus.translation.vector) / (2.0 * h);
+                    let angular = (pose_plus.rotation * pose_minus.rotation.inverse()).scaled_axis() / (2.0 * h);
+                    for r in 0..3 {
+                        assert!((jacobian[(r, j)] - linear[r]).abs() < 1e-6, "{} linear {r},{j}", robot.name);
+                        assert!((jacobian[(r + 3, j)] - angular[r]).abs() < 1e-6, "{} angular {r},{j}", robot.name);
+                    }
+                }
+                // The Jacobian pass and the plain FK agree.
+                let mut jac = Matrix6xX::zeros(chain.dof());
+                let pose_from_jacobian_pass = chain.fk_jacobian_into(q.as_slice(), &mut jac);
+                assert!((pose_from_jacobian_pass.translation.vector - pose.translation.vector).norm() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn bad_joint_vectors_are_rejected() {
+        let chain = Chain::from_dh(&DhTable::ur5e()).unwrap();
+        assert_eq!(chain.joint_vector(vec![0.0; 7]), Err(JointError::WrongLength { expected: 6, got: 7 }));
+        assert!(matches!(
+            chain.joint_vector(vec![0.0, 0.0, f64::NAN, 0.0, 0.0, 0.0]),
+            Err(JointError::NonFinite { index: 2, .. })
+        ));
+        assert!(matches!(chain.joint_vector(vec![f64::INFINITY; 6]), Err(JointError::NonFinite { index: 0, .. })));
+        let far = chain.joint_vector(vec![0.0, 0.0, 0.0, 7.0, 0.0, 0.0]).unwrap();
+        assert!(matches!(chain.check_limits(&far), Err(JointError::OutOfLimits { index: 3, .. })));
+        assert!(chain.check_limits(&chain.mid_configuration()).is_ok());
+    }
+
+    #[test]
+    fn link_poses_end_at_the_tip() {
+        for robot in builtins() {
+            let chain = &robot.chain;
+            let q = chain.mid_configuration();
+            let poses = chain.link_poses(&q);
+            assert_eq!(poses.len(), chain.link_names().len());
+            let names = chain.link_names();
+            let tip_index = names.iter().position(|n| *n == chain.tip_link()).unwrap();
+            let base_from_tcp = poses[tip_index] * chain.tip_from_tcp();
+            assert!((base_from_tcp.translation.vector - chain.fk(&q).translation.vector).norm() < 1e-12);
+            assert_eq!(names[0], chain.base_link());
+        }
+    }
+
+    #[test]
+    fn modified_and_standard_dh_agree() {
+        // The UR5e in Craig's convention: (a_{i-1}, α_{i-1}, d_i) with the standard table's
+        // a/α shifted by one row, plus the last a/α as a fixed tip (zero for the UR).
+        let standard = DhTable::ur5e();
+        let mut modified = standard.clone();
+        modified.convention = crate::dh::DhConvention::Modified;
+        let mut previous = (0.0, 0.0);
+        for row in &mut modified.joints {
+            let current = (row.a, row.alpha);
+            (row.a, row.alpha) = previous;
+            previous = current;
+        }
+        let a = Chain::from_dh(&standard).unwrap();
+        let b = Chain::from_dh(&modified).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..50 {
+            let q = a.random_configuration(&mut rng);
+            let (dp, dr) = pose_error(&a.fk(&q), &b.fk(&q));
+            assert!(dp < 1e-12 && dr < 1e-12);
+        }
+        assert!(b.is_ur_like());
+    }
+}

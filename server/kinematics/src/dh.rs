@@ -88,7 +88,7 @@ fn ur_table(d1: f64, a2: f64, a3: f64, d4: f64, d5: f64, d6: f64) -> DhTable {
         joints: rows
             .iter()
             .zip(names)
-            .map(|&((a, alpha, d), name)| DhRow {
+            .map(|(&(a, alpha, d), name)| DhRow {
                 name: name.to_owned(),
                 a,
                 alpha,

@@ -159,3 +159,91 @@ fn pose_to_isometry(pose: &urdf_rs::Pose, joint: &str) -> Result<Isometry3<f64>,
         UnitQuaternion::from_euler_angles(roll, pitch, yaw),
     ))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn joint(name: &str, kind: &str, parent: &str, child: &str, extra: &str) -> String {
+        format!(
+            r#"<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/>{extra}</joint>"#
+        )
+    }
+
+    fn robot(links: &[&str], joints: &[String]) -> String {
+        let links: String = links.iter().map(|l| format!(r#"<link name="{l}"/>"#)).collect();
+        format!(r#"<robot name="t">{links}{}</robot>"#, joints.concat())
+    }
+
+    #[test]
+    fn missing_link() {
+        let text = robot(&["a", "b"], &[joint("j", "revolute", "a", "b", "")]);
+        let err = Chain::from_urdf(&text, "a", "nope").unwrap_err();
+        assert!(matches!(err, ModelError::MissingLink { field: "tip_link", .. }), "{err}");
+        let err = Chain::from_urdf(&text, "zz", "b").unwrap_err();
+        assert!(matches!(err, ModelError::MissingLink { field: "base_link", .. }), "{err}");
+    }
+
+    #[test]
+    fn no_path_between_siblings() {
+        let text = robot(&["a", "b", "c"], &[joint("j1", "revolute", "a", "b", ""), joint("j2", "revolute", "a", "c", "")]);
+        assert!(matches!(Chain::from_urdf(&text, "b", "c"), Err(ModelError::NoPath { .. })));
+    }
+
+    #[test]
+    fn loop_is_detected() {
+        let text = robot(
+            &["a", "b", "c", "d"],
+            &[joint("j1", "revolute", "b", "c", ""), joint("j2", "revolute", "c", "b", ""), joint("j3", "revolute", "a", "d", "")],
+        );
+        assert!(matches!(Chain::from_urdf(&text, "a", "c"), Err(ModelError::Loop { .. })));
+    }
+
+    #[test]
+    fn several_parents() {
+        let text = robot(&["a", "b", "c"], &[joint("j1", "revolute", "a", "c", ""), joint("j2", "revolute", "b", "c", "")]);
+        let err = Chain::from_urdf(&text, "a", "c").unwrap_err();
+        assert!(matches!(&err, ModelError::MultipleParents { link, .. } if link == "c"), "{err}");
+    }
+
+    #[test]
+    fn mimic_on_path_is_rejected() {
+        let text = robot(
+            &["a", "b", "c"],
+            &[joint("j1", "revolute", "a", "b", ""), joint("j2", "revolute", "b", "c", r#"<mimic joint="j1"/>"#)],
+        );
+        let err = Chain::from_urdf(&text, "a", "c").unwrap_err();
+        assert!(matches!(&err, ModelError::MimicJoint { joint, mimics } if joint == "j2" && mimics == "j1"), "{err}");
+        // Off the path, a mimic joint is fine.
+        assert!(Chain::from_urdf(&text, "a", "b").is_ok());
+    }
+
+    #[test]
+    fn fixed_joints_fold_and_kinds_map() {
+        let text = robot(
+            &["a", "b", "c", "d"],
+            &[
+                joint("f", "fixed", "a", "b", ""),
+                joint("p", "prismatic", "b", "c", ""),
+                joint("r", "continuous", "c", "d", ""),
+            ],
+        );
+        let chain = Chain::from_urdf(&text, "a", "d").unwrap();
+        assert_eq!(chain.joint_names(), ["p", "r"]);
+        assert_eq!(chain.joints()[0].kind, JointKind::Prismatic);
+        assert_eq!(chain.joints()[1].limits, JointLimits::UNBOUNDED);
+        let q = chain.joint_vector(vec![0.25, 1.0]).unwrap();
+        // 0.1 (fixed) + 0.1 + 0.25 (prismatic) + 0.1 (continuous joint origin).
+        assert!((chain.fk(&q).translation.z - 0.55).abs() < 1e-12);
+        assert_eq!(chain.link_names(), ["a", "b", "c", "d"]);
+    }
+
+    #[test]
+    fn unsupported_and_garbage() {
+        let text = robot(&["a", "b"], &[joint("j", "floating", "a", "b", "")]);
+        assert!(matches!(Chain::from_urdf(&text, "a", "b"), Err(ModelError::UnsupportedJoint { .. })));
+        assert!(matches!(Chain::from_urdf("<robot", "a", "b"), Err(ModelError::UrdfParse { .. })));
+        let text = robot(&["a", "b"], &[joint("j", "fixed", "a", "b", "")]);
+        assert!(matches!(Chain::from_urdf(&text, "a", "b"), Err(ModelError::NoJoints { .. })));
+    }
+}

@@ -3,6 +3,8 @@
 //! thin: validate and convert the request once, call the domain, convert the answer.
 
 pub mod call;
+mod convert;
+mod kinematics;
 mod status;
 
 use std::sync::Arc;
@@ -10,6 +12,7 @@ use std::sync::Arc;
 use tonic::{Request, Response, Status, Streaming};
 
 use crate::learned::{self, ModelKind, ModelRegistry};
+use crate::robots::RobotRegistry;
 
 /// The generated protobuf and gRPC code of package `graspd.v1`.
 #[allow(missing_docs, clippy::all, clippy::pedantic, clippy::unwrap_used, clippy::expect_used)]
@@ -26,12 +29,13 @@ pub use status::{invalid, not_built};
 #[derive(Debug)]
 pub struct Planner {
     models: Arc<ModelRegistry>,
+    robots: Arc<RobotRegistry>,
 }
 
 impl Planner {
-    /// A planner serving these models.
-    pub fn new(models: Arc<ModelRegistry>) -> Self {
-        Self { models }
+    /// A planner serving these models and robots.
+    pub fn new(models: Arc<ModelRegistry>, robots: Arc<RobotRegistry>) -> Self {
+        Self { models, robots }
     }
 }
 
@@ -41,30 +45,32 @@ type StreamOf<T> = std::pin::Pin<Box<dyn tokio_stream::Stream<Item = Result<T, S
 impl pb::grasp_planner_server::GraspPlanner for Planner {
     async fn solve_ik(
         &self,
-        _request: Request<pb::SolveIkRequest>,
+        request: Request<pb::SolveIkRequest>,
     ) -> Result<Response<pb::SolveIkResponse>, Status> {
-        Err(not_built("SolveIK", "kinematics"))
+        kinematics::solve_ik(&self.robots, request.into_inner())
+            .await
+            .map(Response::new)
     }
 
     async fn forward_kinematics(
         &self,
-        _request: Request<pb::ForwardKinematicsRequest>,
+        request: Request<pb::ForwardKinematicsRequest>,
     ) -> Result<Response<pb::ForwardKinematicsResponse>, Status> {
-        Err(not_built("ForwardKinematics", "kinematics"))
+        kinematics::forward_kinematics(&self.robots, request.get_ref()).map(Response::new)
     }
 
     async fn register_robot(
         &self,
-        _request: Request<pb::RegisterRobotRequest>,
+        request: Request<pb::RegisterRobotRequest>,
     ) -> Result<Response<pb::RegisterRobotResponse>, Status> {
-        Err(not_built("RegisterRobot", "kinematics"))
+        kinematics::register_robot(&self.robots, request.get_ref()).map(Response::new)
     }
 
     async fn list_robots(
         &self,
         _request: Request<pb::ListRobotsRequest>,
     ) -> Result<Response<pb::ListRobotsResponse>, Status> {
-        Err(not_built("ListRobots", "kinematics"))
+        Ok(Response::new(kinematics::list_robots(&self.robots)))
     }
 
     async fn plan_grasps(

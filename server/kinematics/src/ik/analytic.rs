@@ -2,7 +2,7 @@
 //! wrist axes): detection of that geometry on any [`Chain`] and extraction of its equivalent
 //! standard DH parameters, and the solver returning all (up to 8) verified solutions.
 
-use std::f64::consts::{FRAC_PI_2, PI, TAU};
+use std::f64::consts::{PI, TAU};
 
 use nalgebra::{Isometry3, Matrix3, Matrix6xX, Rotation3, Vector3, Vector6};
 
@@ -328,6 +328,3 @@ pub(crate) fn newton_step(chain: &Chain, q: &mut [f64], target: &Isometry3<f64>,
     }
     true
 }
-
-#[allow(dead_code)]
-const _ALPHA_CHECK: f64 = FRAC_PI_2;

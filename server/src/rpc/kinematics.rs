@@ -1,0 +1,273 @@
+//! Handlers of the kinematics RPCs: SolveIK, ForwardKinematics, RegisterRobot, ListRobots.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use graspd_kinematics::{Chain, IkError, IkMode, IkOutcome, IkRequest, SolutionSet, Tolerance, UnreachableReason};
+use nalgebra::Isometry3;
+use tonic::Status;
+
+use super::convert::{isometry, joints_within_limits, optional_isometry, pose, robot_info, tolerance};
+use super::pb;
+use super::status::invalid;
+use crate::robots::{RegistryError, Robot, RobotRegistry};
+
+/// Default success tolerances of SolveIK (metres, radians).
+const DEFAULT_TOLERANCE: f64 = 1e-6;
+/// Default numerical time budget per target.
+const DEFAULT_BUDGET_US: u32 = 5_000;
+/// Batches up to this size of closed-form solves run on the async worker (microseconds each);
+/// anything bigger or numerical goes to the blocking pool.
+const INLINE_ANALYTIC_TARGETS: usize = 16;
+
+/// The robot of this name, or NOT_FOUND listing the known ones.
+pub fn robot(registry: &RobotRegistry, name: &str) -> Result<Arc<Robot>, Status> {
+    if name.is_empty() {
+        return Err(invalid("robot", "missing: name a robot (see ListRobots)"));
+    }
+    registry.get(name).ok_or_else(|| {
+        Status::not_found(format!(
+            "robot `{name}` is not known; known robots: {}",
+            registry.names().join(", ")
+        ))
+    })
+}
+
+/// The request's chain: the robot's, or with the request's TCP override.
+fn chain_for(robot: &Robot, tip_from_tcp: Option<&pb::Pose>) -> Result<Chain, Status> {
+    match optional_isometry("tip_from_tcp", tip_from_tcp)? {
+        None => Ok(robot.chain.clone()),
+        Some(tcp) => robot
+            .chain
+            .clone()
+            .with_tip_from_tcp(tcp)
+            .map_err(|err| invalid("tip_from_tcp", err)),
+    }
+}
+
+/// Sets its flag when dropped: a handler future dropped (client gone, deadline) stops the batch.
+struct CancelOnDrop(Arc<AtomicBool>);
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
+/// SolveIK.
+pub async fn solve_ik(registry: &RobotRegistry, request: pb::SolveIkRequest) -> Result<pb::SolveIkResponse, Status> {
+    let robot = robot(registry, &request.robot)?;
+    let chain = chain_for(&robot, request.tip_from_tcp.as_ref())?;
+    if request.targets_in_base.is_empty() {
+        return Err(invalid("targets_in_base", "empty: give at least one target pose"));
+    }
+    let targets = request
+        .targets_in_base
+        .iter()
+        .enumerate()
+        .map(|(i, target)| isometry(&format!("targets_in_base[{i}]"), Some(target)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let seed = request
+        .seed
+        .as_ref()
+        .map(|seed| joints_within_limits("seed.positions", &chain, &seed.positions))
+        .transpose()?;
+    let mode = match pb::IkMode::try_from(request.mode) {
+        Ok(pb::IkMode::Auto) => IkMode::Auto,
+        Ok(pb::IkMode::Analytic) => IkMode::Analytic,
+        Ok(pb::IkMode::Numerical) => IkMode::Numerical,
+        Err(_) => return Err(invalid("mode", format!("{} is not an IkMode", request.mode))),
+    };
+    if mode == IkMode::Analytic && !chain.is_ur_like() {
+        return Err(Status::failed_precondition(format!(
+            "mode: ANALYTIC needs a UR-family chain (6 revolute joints, three parallel middle axes, a spherical-offset wrist); robot `{}` is not one — use AUTO or NUMERICAL",
+            robot.name
+        )));
+    }
+    let ik = IkRequest {
+        mode,
+        solutions: if request.all_solutions {
+            SolutionSet::All
+        } else {
+            SolutionSet::Best
+        },
+        tolerance: Tolerance {
+            position_m: tolerance("position_tolerance", request.position_tolerance, DEFAULT_TOLERANCE)?,
+            orientation_rad: tolerance(
+                "orientation_tolerance",
+                request.orientation_tolerance,
+                DEFAULT_TOLERANCE,
+            )?,
+        },
+        time_budget: Duration::from_micros(u64::from(if request.timeout_us == 0 {
+            DEFAULT_BUDGET_US
+        } else {
+            request.timeout_us
+        })),
+        seed,
+        rng_seed: request.random_seed,
+    };
+
+    let analytic = mode != IkMode::Numerical && chain.is_ur_like();
+    if analytic && targets.len() <= INLINE_ANALYTIC_TARGETS {
+        let never = AtomicBool::new(false);
+        return solve_batch(&chain, &targets, &ik, &never);
+    }
+    let cancelled = Arc::new(AtomicBool::new(false));
+    let _guard = CancelOnDrop(Arc::clone(&cancelled));
+    tokio::task::spawn_blocking(move || solve_batch(&chain, &targets, &ik, &cancelled))
+        .await
+        .map_err(|err| Status::internal(format!("IK worker failed: {err}")))?
+}
+
+fn solve_batch(
+    chain: &Chain,
+    targets: &[Isometry3<f64>],
+    request: &IkRequest,
+    cancelled: &AtomicBool,
+) -> Result<pb::SolveIkResponse, Status> {
+    let mut results = Vec::with_capacity(targets.len());
+    for target in targets {
+        if cancelled.load(Ordering::Relaxed) {
+            return Err(Status::cancelled("SolveIK: the call was cancelled"));
+        }
+        results.push(ik_result(graspd_kinematics::solve(chain, target, request))?);
+    }
+    Ok(pb::SolveIkResponse { results })
+}
+
+fn micros(duration: Duration) -> u32 {
+    u32::try_from(duration.as_micros()).unwrap_or(u32::MAX)
+}
+
+fn count(n: usize) -> u32 {
+    u32::try_from(n).unwrap_or(u32::MAX)
+}
+
+fn ik_result(outcome: Result<IkOutcome, IkError>) -> Result<pb::IkResult, Status> {
+    match outcome {
+        Ok(outcome) => {
+            let best = outcome.solutions.first();
+            Ok(pb::IkResult {
+                status: pb::IkStatus::Solved.into(),
+                best_position_error: best.map_or(f64::NAN, |s| s.position_error_m),
+                best_orientation_error: best.map_or(f64::NAN, |s| s.orientation_error_rad),
+                solutions: outcome
+                    .solutions
+                    .into_iter()
+                    .map(|s| pb::IkSolution {
+                        joints: Some(pb::JointPositions {
+                            positions: s.joints.into_vec(),
+                        }),
+                        position_error: s.position_error_m,
+                        orientation_error: s.orientation_error_rad,
+                    })
+                    .collect(),
+                solver: outcome.solver.as_str().to_owned(),
+                iterations: count(outcome.iterations),
+                message: String::new(),
+                elapsed_us: micros(outcome.elapsed),
+            })
+        }
+        Err(IkError::Unreachable(unreachable)) => {
+            let status = if unreachable.reason == UnreachableReason::BudgetExhausted {
+                pb::IkStatus::Timeout
+            } else {
+                pb::IkStatus::Unreachable
+            };
+            Ok(pb::IkResult {
+                status: status.into(),
+                solutions: Vec::new(),
+                solver: unreachable.solver.as_str().to_owned(),
+                iterations: count(unreachable.iterations),
+                best_position_error: unreachable.best_position_error_m,
+                best_orientation_error: unreachable.best_orientation_error_rad,
+                message: IkError::Unreachable(unreachable.clone()).to_string(),
+                elapsed_us: micros(unreachable.elapsed),
+            })
+        }
+        Err(err @ (IkError::InvalidSeed(_) | IkError::InvalidTarget)) => Err(invalid("seed", err)),
+        Err(err @ IkError::NotAnalytic { .. }) => Err(Status::failed_precondition(format!("mode: {err}"))),
+        Err(err) => Err(Status::internal(err.to_string())),
+    }
+}
+
+/// ForwardKinematics.
+pub fn forward_kinematics(
+    registry: &RobotRegistry,
+    request: &pb::ForwardKinematicsRequest,
+) -> Result<pb::ForwardKinematicsResponse, Status> {
+    let robot = robot(registry, &request.robot)?;
+    let chain = chain_for(&robot, request.tip_from_tcp.as_ref())?;
+    if request.configurations.is_empty() {
+        return Err(invalid("configurations", "empty: give at least one joint configuration"));
+    }
+    let link_names = chain.link_names();
+    let results = request
+        .configurations
+        .iter()
+        .enumerate()
+        .map(|(i, configuration)| {
+            let q = joints_within_limits(&format!("configurations[{i}].positions"), &chain, &configuration.positions)?;
+            let links = if request.all_links {
+                link_names
+                    .iter()
+                    .zip(chain.link_poses(&q))
+                    .map(|(name, base_from_link)| pb::LinkPose {
+                        link: (*name).to_owned(),
+                        pose_in_base: Some(pose(&base_from_link)),
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            Ok(pb::ForwardKinematicsResult {
+                tcp_in_base: Some(pose(&chain.fk(&q))),
+                links,
+            })
+        })
+        .collect::<Result<Vec<_>, Status>>()?;
+    Ok(pb::ForwardKinematicsResponse { results })
+}
+
+/// RegisterRobot.
+pub fn register_robot(
+    registry: &RobotRegistry,
+    request: &pb::RegisterRobotRequest,
+) -> Result<pb::RegisterRobotResponse, Status> {
+    for (field, value) in [
+        ("name", &request.name),
+        ("urdf", &request.urdf),
+        ("base_link", &request.base_link),
+        ("tip_link", &request.tip_link),
+    ] {
+        if value.trim().is_empty() {
+            return Err(invalid(field, "missing"));
+        }
+    }
+    let chain = Chain::from_urdf(&request.urdf, &request.base_link, &request.tip_link)
+        .map_err(|err| invalid("urdf", err))?;
+    let chain = match optional_isometry("tip_from_tcp", request.tip_from_tcp.as_ref())? {
+        Some(tcp) => chain.with_tip_from_tcp(tcp).map_err(|err| invalid("tip_from_tcp", err))?,
+        None => chain,
+    };
+    let robot = registry
+        .register(&request.name, chain, request.replace)
+        .map_err(|err| match err {
+            RegistryError::BadName(_) => invalid("name", &err),
+            RegistryError::Exists(_) => Status::already_exists(format!("name: {err}")),
+            RegistryError::Builtin(_) => Status::failed_precondition(format!("name: {err}")),
+        })?;
+    tracing::info!(robot = %robot.name, dof = robot.chain.dof(), analytic = robot.chain.is_ur_like(), "robot registered");
+    Ok(pb::RegisterRobotResponse {
+        robot: Some(robot_info(&robot)),
+    })
+}
+
+/// ListRobots.
+pub fn list_robots(registry: &RobotRegistry) -> pb::ListRobotsResponse {
+    pb::ListRobotsResponse {
+        robots: registry.all().iter().map(|robot| robot_info(robot)).collect(),
+    }
+}
