@@ -14,7 +14,7 @@ fn main() {
         let target = panda.fk(&q);
         let request = IkRequest { mode: IkMode::Numerical, time_budget: std::time::Duration::from_millis(100), ..IkRequest::default() };
         let t = std::time::Instant::now();
-        let solver = NumericalSolver { max_iterations: std::env::var("MI").ok().and_then(|v| v.parse().ok()).unwrap_or(60), null_space_gain: std::env::var("NS").ok().and_then(|v| v.parse().ok()).unwrap_or(0.1), orientation_weight: std::env::var("OW").ok().and_then(|v| v.parse().ok()).unwrap_or(0.5), max_step: std::env::var("MS").ok().and_then(|v| v.parse().ok()).unwrap_or(0.5), ..NumericalSolver::default() };
+        let solver = NumericalSolver { max_iterations: std::env::var("MI").ok().and_then(|v| v.parse().ok()).unwrap_or(25), null_space_gain: std::env::var("NS").ok().and_then(|v| v.parse().ok()).unwrap_or(0.0), orientation_weight: std::env::var("OW").ok().and_then(|v| v.parse().ok()).unwrap_or(0.3), max_step: std::env::var("MS").ok().and_then(|v| v.parse().ok()).unwrap_or(2.0), pseudo_inverse: if std::env::var("SVD").is_ok() { PseudoInverse::Svd } else { PseudoInverse::Cholesky }, ..NumericalSolver::default() };
         let r = solver.solve(panda, &target, &request);
         total_us += t.elapsed().as_secs_f64() * 1e6;
         match r {

@@ -7,7 +7,7 @@ fn main() {
     let robots = load_builtin_robots(concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots")).unwrap();
     let panda = &robots.iter().find(|r| r.name == "panda").unwrap().chain;
     let q = panda.mid_configuration();
-    let n = 200_000;
+    let n = 100_000;
     let t = Instant::now();
     for _ in 0..n { black_box(panda.fk(black_box(&q))); }
     println!("fk {:.1} ns", t.elapsed().as_nanos() as f64 / n as f64);
@@ -25,11 +25,14 @@ fn main() {
     let t = Instant::now();
     for _ in 0..n { black_box(black_box(&j).clone().svd(true, true)); }
     println!("svd dyn {:.1} ns", t.elapsed().as_nanos() as f64 / n as f64);
-    let ur = &robots.iter().find(|r| r.name == "ur5e-dh").unwrap().chain;
-    let qu = ur.joint_vector(vec![0.4, -1.2, 1.1, -1.4, -1.5, 0.2]).unwrap();
+    for name in ["ur5e-dh", "ur5e"] {
+    let ur = &robots.iter().find(|r| r.name == name).unwrap().chain;
+    let qu = ur.joint_vector(vec![0.4, -1.2, 2.1, -1.4, -1.5, 0.2]).unwrap();
     let target = ur.fk(&qu);
     let req = IkRequest::default();
+    println!("{} sols", AnalyticSolver::default().solve(ur, &target, &req).unwrap().solutions.len());
     let t = Instant::now();
     for _ in 0..n { black_box(AnalyticSolver::default().solve(ur, black_box(&target), &req).ok()); }
-    println!("analytic ur5e {:.1} ns", t.elapsed().as_nanos() as f64 / n as f64);
+    println!("analytic {name} {:.1} ns", t.elapsed().as_nanos() as f64 / n as f64);
+    }
 }

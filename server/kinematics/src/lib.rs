@@ -28,5 +28,5 @@ pub use dh::{DhConvention, DhJointKind, DhRow, DhTable};
 pub use error::{JointError, ModelError};
 pub use ik::{
     solve, AnalyticSolver, IkError, IkMode, IkOutcome, IkRequest, IkSolution, InverseKinematicsSolver,
-    NumericalSolver, SolutionSet, SolverKind, Tolerance, Unreachable, UnreachableReason,
+    NumericalSolver, PseudoInverse, SolutionSet, SolverKind, Tolerance, Unreachable, UnreachableReason,
 };

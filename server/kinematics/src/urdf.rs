@@ -9,6 +9,46 @@ use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use crate::chain::{Chain, Joint, JointKind, JointLimits, LinkFrame};
 use crate::error::ModelError;
 
+/// URDF files from other tools often use extension elements or attributes with a namespace
+/// prefix they never declare (`<drake:joint_type>`, `gazebo:reference=…`); URDF readers that
+/// ignore namespaces accept them, an XML parser does not. This declares each such prefix on
+/// the `<robot>` element so the document parses; the extensions themselves are ignored.
+fn declare_unbound_prefixes(urdf_text: &str) -> std::borrow::Cow<'_, str> {
+    let is_name = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.');
+    let mut used: Vec<&str> = Vec::new();
+    let mut declared: Vec<&str> = Vec::new();
+    let bytes = urdf_text.as_bytes();
+    for (colon, _) in urdf_text.match_indices(':') {
+        let start = urdf_text[..colon]
+            .char_indices()
+            .rev()
+            .take_while(|&(_, c)| is_name(c))
+            .last()
+            .map_or(colon, |(i, _)| i);
+        let prefix = &urdf_text[start..colon];
+        let before = start.checked_sub(1).and_then(|i| bytes.get(i)).copied();
+        let after_is_name = urdf_text[colon + 1..].chars().next().is_some_and(is_name);
+        if prefix.is_empty() || !after_is_name || !matches!(before, Some(b'<' | b'/' | b' ' | b'\t' | b'\n' | b'\r')) {
+            continue;
+        }
+        if prefix == "xmlns" {
+            let name_end = urdf_text[colon + 1..].find(|c: char| !is_name(c)).map_or(urdf_text.len(), |i| colon + 1 + i);
+            declared.push(&urdf_text[colon + 1..name_end]);
+        } else if prefix != "xml" && !used.contains(&prefix) {
+            used.push(prefix);
+        }
+    }
+    let missing: Vec<&str> = used.into_iter().filter(|p| !declared.contains(p)).collect();
+    let Some(robot_tag) = urdf_text.find("<robot").map(|i| i + "<robot".len()) else {
+        return std::borrow::Cow::Borrowed(urdf_text);
+    };
+    if missing.is_empty() {
+        return std::borrow::Cow::Borrowed(urdf_text);
+    }
+    let declarations: String = missing.iter().map(|p| format!(" xmlns:{p}=\"urn:graspd:undeclared:{p}\"")).collect();
+    std::borrow::Cow::Owned(format!("{}{declarations}{}", &urdf_text[..robot_tag], &urdf_text[robot_tag..]))
+}
+
 impl Chain {
     /// Builds the serial chain from `base_link` to `tip_link` of a URDF model.
     ///
@@ -31,7 +71,7 @@ impl Chain {
     /// # Ok::<(), Box<dyn std::error::Error>>(())
     /// ```
     pub fn from_urdf(urdf_text: &str, base_link: &str, tip_link: &str) -> Result<Self, ModelError> {
-        let robot = urdf_rs::read_from_string(urdf_text)
+        let robot = urdf_rs::read_from_string(&declare_unbound_prefixes(urdf_text))
             .map_err(|e| ModelError::UrdfParse { message: e.to_string() })?;
         Self::from_urdf_robot(&robot, base_link, tip_link)
     }
@@ -51,6 +91,20 @@ impl Chain {
         let mut parent_joint: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
         for joint in &robot.joints {
             parent_joint.entry(joint.child.link.as_str()).or_default().push(joint);
+        }
+        // A URDF is a tree: following parents from any link must end at a root. (The walk from
+        // the tip below stops at the base, so a cycle above the base would go unseen.)
+        for start in &robot.links {
+            let mut link = start.name.as_str();
+            for _ in 0..=robot.links.len() {
+                match parent_joint.get(link).and_then(|joints| joints.first()) {
+                    Some(joint) => link = joint.parent.link.as_str(),
+                    None => break,
+                }
+            }
+            if parent_joint.contains_key(link) {
+                return Err(ModelError::Loop { link: start.name.clone() });
+            }
         }
         // Walk up from the tip to the base.
         let mut path: Vec<&urdf_rs::Joint> = Vec::new();
@@ -162,6 +216,28 @@ fn pose_to_isometry(pose: &urdf_rs::Pose, joint: &str) -> Result<Isometry3<f64>,
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn undeclared_extension_prefixes_are_tolerated() {
+        let urdf = r#"<?xml version="1.0"?>
+<robot name="r">
+  <link name="a"/><link name="b"/>
+  <joint name="j" type="revolute">
+    <parent link="a"/><child link="b"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/>
+    <drake:rotor_inertia value="0.1"/>
+  </joint>
+  <gazebo gz:reference="b"><!-- note: ignored --></gazebo>
+</robot>"#;
+        let chain = super::Chain::from_urdf(urdf, "a", "b").unwrap();
+        assert_eq!(chain.dof(), 1);
+        let fixed = super::declare_unbound_prefixes(urdf);
+        assert!(fixed.contains("xmlns:drake=") && fixed.contains("xmlns:gz="), "{fixed}");
+        assert!(!fixed.contains("xmlns:note"), "{fixed}");
+        // Declared prefixes and plain documents are left as they are.
+        let declared = urdf.replace("<robot name=\"r\">", "<robot name=\"r\" xmlns:drake=\"d\" xmlns:gz=\"g\">");
+        assert!(matches!(super::declare_unbound_prefixes(&declared), std::borrow::Cow::Borrowed(_)));
+    }
+
     use super::*;
 
     fn joint(name: &str, kind: &str, parent: &str, child: &str, extra: &str) -> String {

@@ -4,7 +4,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use graspd_kinematics::{Chain, IkError, IkMode, IkOutcome, IkRequest, SolutionSet, Tolerance, UnreachableReason};
+use graspd_kinematics::{Chain, IkError, ModelError, IkMode, IkOutcome, IkRequest, SolutionSet, Tolerance, UnreachableReason};
 use nalgebra::Isometry3;
 use tonic::Status;
 
@@ -246,8 +246,11 @@ pub fn register_robot(
             return Err(invalid(field, "missing"));
         }
     }
-    let chain = Chain::from_urdf(&request.urdf, &request.base_link, &request.tip_link)
-        .map_err(|err| invalid("urdf", err))?;
+    let chain = Chain::from_urdf(&request.urdf, &request.base_link, &request.tip_link).map_err(|err| match err {
+        // These name their field already (`urdf: …`, `tip_link: …`).
+        ModelError::UrdfParse { .. } | ModelError::MissingLink { .. } => Status::invalid_argument(err.to_string()),
+        other => invalid("urdf", other),
+    })?;
     let chain = match optional_isometry("tip_from_tcp", request.tip_from_tcp.as_ref())? {
         Some(tcp) => chain.with_tip_from_tcp(tcp).map_err(|err| invalid("tip_from_tcp", err))?,
         None => chain,

@@ -67,6 +67,22 @@ pub struct UrGeometry {
     pub model_error: f64,
 }
 
+/// One closed-form solution: DH θ values plus the (sin, cos) pairs already known for θ1, θ5, θ6.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Candidate {
+    pub(crate) theta: [f64; 6],
+    sc1: (f64, f64),
+    sc5: (f64, f64),
+    sc6: (f64, f64),
+}
+
+/// The target, prepared once per solve for [`UrGeometry::candidate_residual`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct PreparedTarget {
+    /// DH0-from-TCP of the target.
+    dh0_from_tcp: Frame,
+}
+
 /// Geometric tolerance used to recognise parallel/perpendicular/intersecting axes.
 const GEOMETRY_TOL: f64 = 1e-7;
 
@@ -222,10 +238,12 @@ impl UrGeometry {
 
     /// All closed-form solutions for `base_from_tcp`, as DH θ values, before wrapping into joint
     /// values. `theta6_hint` is used at the wrist singularity (sin θ5 = 0).
-    pub(crate) fn solve_theta(&self, base_from_tcp: &Isometry3<f64>, theta6_hint: f64, out: &mut Vec<[f64; 6]>) {
+    pub(crate) fn solve_theta(&self, base_from_tcp: &Isometry3<f64>, theta6_hint: f64, out: &mut Vec<Candidate>) -> PreparedTarget {
         out.clear();
         let target = Frame::from_isometry(base_from_tcp);
-        let t06 = self.dh0_from_base.mul(&target).mul(&self.tcp_from_dh6);
+        let dh0_from_tcp = self.dh0_from_base.mul(&target);
+        let prepared = PreparedTarget { dh0_from_tcp };
+        let t06 = dh0_from_tcp.mul(&self.tcp_from_dh6);
         let (d1, a2, a3, d4, d5, d6) = (self.d1, self.a2, self.a3, self.d4, self.d5, self.d6);
         let n = t06.r.column(0).into_owned();
         let o = t06.r.column(1).into_owned();
@@ -235,7 +253,7 @@ impl UrGeometry {
         let r = p5.x.hypot(p5.y);
         const SLACK: f64 = 1e-9;
         if r < 1e-12 || d4.abs() > r * (1.0 + SLACK) {
-            return;
+            return prepared;
         }
         let phi = p5.y.atan2(p5.x);
         let asin_arg = (d4 / r).clamp(-1.0, 1.0);
@@ -243,6 +261,7 @@ impl UrGeometry {
         let shoulder = if (asin_arg.abs() - 1.0).abs() < 1e-15 { 1 } else { 2 };
         for theta1 in [phi + psi, phi + PI - psi].into_iter().take(shoulder) {
             let (s1, c1) = theta1.sin_cos();
+            let t10 = Frame::dh(c1, s1, d1, 0.0, 0.0, 1.0).inverse();
             let c5 = (p.x * s1 - p.y * c1 - d4) / d6;
             if c5.abs() > 1.0 + SLACK {
                 continue;
@@ -250,15 +269,14 @@ impl UrGeometry {
             let acos5 = c5.clamp(-1.0, 1.0).acos();
             let wrist = if acos5 < 1e-15 { 1 } else { 2 };
             for theta5 in [acos5, -acos5].into_iter().take(wrist) {
-                let s5 = theta5.sin();
+                let (s5, c5) = theta5.sin_cos();
                 let n_z1 = n.x * s1 - n.y * c1;
                 let o_z1 = o.x * s1 - o.y * c1;
-                let theta6 = if s5.abs() < 1e-10 { theta6_hint } else { (-o_z1 / s5).atan2(n_z1 / s5) };
+                let theta6 = if s5.abs() < 1e-7 { theta6_hint } else { (-o_z1 / s5).atan2(n_z1 / s5) };
                 let (s6, c6) = theta6.sin_cos();
-                let t01 = Frame::dh(c1, s1, d1, 0.0, 0.0, 1.0);
-                let t45 = Frame::dh(theta5.cos(), s5, d5, 0.0, 0.0, -1.0);
+                let t45 = Frame::dh(c5, s5, d5, 0.0, 0.0, -1.0);
                 let t56 = Frame::dh(c6, s6, d6, 0.0, 1.0, 0.0);
-                let t14 = t01.inverse().mul(&t06).mul(&t45.mul(&t56).inverse());
+                let t14 = t10.mul(&t06).mul(&t45.mul(&t56).inverse());
                 let x = t14.p.x;
                 let y = t14.p.y;
                 let c3 = (x * x + y * y - a2 * a2 - a3 * a3) / (2.0 * a2 * a3);
@@ -272,14 +290,39 @@ impl UrGeometry {
                     let s3 = theta3.sin();
                     let theta2 = y.atan2(x) - (a3 * s3).atan2(a2 + a3 * theta3.cos());
                     let theta4 = theta234 - theta2 - theta3;
-                    out.push([theta1, theta2, theta3, theta4, theta5, theta6]);
+                    out.push(Candidate {
+                        theta: [theta1, theta2, theta3, theta4, theta5, theta6],
+                        sc1: (s1, c1),
+                        sc5: (s5, c5),
+                        sc6: (s6, c6),
+                    });
                 }
             }
         }
+        prepared
+    }
+
+    /// FK residual (m, rad) of a fresh candidate against the prepared target: the planar
+    /// shoulder–elbow–wrist-1 part collapses to sums of angles, and the sines and cosines the
+    /// solver already has are reused.
+    #[inline]
+    pub(crate) fn candidate_residual(&self, c: &Candidate, target: &PreparedTarget) -> (f64, f64) {
+        let [_, t2, t3, t4, _, _] = c.theta;
+        let (s2, c2) = t2.sin_cos();
+        let (s23, c23) = (t2 + t3).sin_cos();
+        let (s234, c234) = (t2 + t3 + t4).sin_cos();
+        let ((s1, c1), (s5, c5), (s6, c6)) = (c.sc1, c.sc5, c.sc6);
+        let t01 = Frame::dh(c1, s1, self.d1, 0.0, 0.0, 1.0);
+        let mut t14 = Frame::dh(c234, s234, self.d4, 0.0, 0.0, 1.0);
+        t14.p = Vector3::new(self.a2 * c2 + self.a3 * c23, self.a2 * s2 + self.a3 * s23, self.d4);
+        let t46 = Frame::dh(c5, s5, self.d5, 0.0, 0.0, -1.0).mul(&Frame::dh(c6, s6, self.d6, 0.0, 1.0, 0.0));
+        let dh0_from_tcp = t01.mul(&t14).mul(&t46).mul(&self.dh6_from_tcp);
+        frame_error(&target.dh0_from_tcp, &dh0_from_tcp)
     }
 
     /// DH θ values to joint values (each wrapped into (−π, π]).
     pub(crate) fn theta_to_q(&self, theta: &[f64; 6]) -> [f64; 6] {
+        // (θ − offset) · sign, wrapped.
         let mut q = [0.0; 6];
         for (((q, t), s), o) in q.iter_mut().zip(theta).zip(&self.signs).zip(&self.offsets) {
             *q = wrap_pi(s * (t - o));

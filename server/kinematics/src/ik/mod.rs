@@ -12,7 +12,7 @@ use nalgebra::{Isometry3, Matrix6xX};
 use crate::chain::{Chain, JointVector};
 use crate::error::JointError;
 
-pub use numeric::NumericalSolver;
+pub use numeric::{NumericalSolver, PseudoInverse};
 
 /// Which solver [`solve`] uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -238,24 +238,25 @@ impl InverseKinematicsSolver for AnalyticSolver {
             return Err(IkError::NotAnalytic { dof: chain.dof() });
         };
         let seed = request.checked_seed(chain)?;
-        let reference: [f64; 6] = match seed {
-            Some(s) => <[f64; 6]>::try_from(s.as_slice()).unwrap_or([0.0; 6]),
-            None => {
-                let mid = chain.mid_configuration();
-                <[f64; 6]>::try_from(mid.as_slice()).unwrap_or([0.0; 6])
-            }
-        };
+        let mut reference = [0.0; 6];
+        match seed {
+            Some(s) => reference.iter_mut().zip(s.as_slice()).for_each(|(r, v)| *r = *v),
+            None => reference.iter_mut().zip(chain.joints()).for_each(|(r, j)| *r = j.limits.mid()),
+        }
         let tol = request.tolerance;
         let mut thetas = Vec::with_capacity(8);
-        geometry.solve_theta(base_from_target, geometry.q6_to_theta6(reference[5]), &mut thetas);
-        let exact_model = geometry.model_error < 1e-12;
+        let prepared = geometry.solve_theta(base_from_target, geometry.q6_to_theta6(reference[5]), &mut thetas);
+        // The closed-form FK stands in for the chain's when its disagreement is negligible
+        // against the tolerance; the reported residuals then include that disagreement.
+        let fast_residual = geometry.model_error < 1e-3 * tol.position_m.min(tol.orientation_rad);
+        let model_error = if fast_residual { geometry.model_error } else { 0.0 };
         let mut solutions: Vec<([f64; 6], f64, f64)> = Vec::with_capacity(thetas.len());
         let mut any_in_limits = false;
         let mut best_residual = (f64::INFINITY, f64::INFINITY, None::<[f64; 6]>);
         let mut iterations = 0usize;
         let mut jacobian: Option<Matrix6xX<f64>> = None;
-        'candidates: for theta in &thetas {
-            let mut q = geometry.theta_to_q(theta);
+        'candidates: for candidate in &thetas {
+            let mut q = geometry.theta_to_q(&candidate.theta);
             // Into limits, the 2π variant nearest the reference.
             for ((v, joint), r) in q.iter_mut().zip(chain.joints()).zip(&reference) {
                 let Some(wrapped) = nearest_variant(*v, *r, joint.limits.lower, joint.limits.upper) else {
@@ -265,13 +266,20 @@ impl InverseKinematicsSolver for AnalyticSolver {
             }
             any_in_limits = true;
             let residual = |q: &[f64; 6]| {
-                if exact_model {
-                    geometry.residual(q, base_from_target)
+                if fast_residual {
+                    let (dp, dr) = geometry.residual(q, base_from_target);
+                    (dp + model_error, dr + model_error)
                 } else {
                     crate::chain::pose_error(&chain.fk_values(q), base_from_target)
                 }
             };
-            let (mut dp, mut dr) = residual(&q);
+            // 2π shifts leave the pose unchanged: the fresh candidate's residual is q's.
+            let (mut dp, mut dr) = if fast_residual {
+                let (dp, dr) = geometry.candidate_residual(candidate, &prepared);
+                (dp + model_error, dr + model_error)
+            } else {
+                residual(&q)
+            };
             let mut polish = 0;
             while (dp > tol.position_m || dr > tol.orientation_rad) && polish < self.polish_iterations {
                 let jac = jacobian.get_or_insert_with(|| Matrix6xX::zeros(6));

@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use nalgebra::{DVector, Isometry3, Matrix6, Matrix6xX, SymmetricEigen, Vector6};
+use nalgebra::{DVector, Isometry3, Matrix6, Matrix6xX, SymmetricEigen, U6, Vector6};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -63,12 +63,14 @@ pub struct NumericalSolver {
     pub null_space_gain: f64,
     /// Largest change of any joint in one step (rad or m).
     pub max_step: f64,
+    /// How the damped pseudo-inverse is computed.
+    pub pseudo_inverse: PseudoInverse,
 }
 
 impl Default for NumericalSolver {
     fn default() -> Self {
         Self {
-            max_iterations: 60,
+            max_iterations: 25,
             max_attempts: 10_000,
             initial_damping: 1e-3,
             min_damping: 1e-12,
@@ -76,9 +78,61 @@ impl Default for NumericalSolver {
             damping_decrease: 0.1,
             damping_increase: 10.0,
             position_weight: 1.0,
-            orientation_weight: 0.5,
-            null_space_gain: 0.1,
-            max_step: 0.5,
+            orientation_weight: 0.3,
+            null_space_gain: 0.0,
+            max_step: 2.0,
+            pseudo_inverse: PseudoInverse::default(),
+        }
+    }
+}
+
+/// How the damped pseudo-inverse `Jᵀ (J Jᵀ + λ I)⁻¹` is applied.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum PseudoInverse {
+    /// From the SVD `J = U Σ Vᵀ` (U and Σ² from the eigen-decomposition of `J Jᵀ`):
+    /// `Σ σᵢ / (σᵢ² + λ) vᵢ uᵢᵀ`. One decomposition serves every damping tried on a Jacobian,
+    /// and the null-space projector drops exactly the zero singular values.
+    Svd,
+    /// The same damped pseudo-inverse by a Cholesky solve of `J Jᵀ + λ I` (about ten times
+    /// cheaper per iteration on a 6×7 Jacobian).
+    #[default]
+    Cholesky,
+}
+
+enum Decomposed {
+    Svd(SymmetricEigen<f64, U6>),
+    Normal(Matrix6<f64>),
+}
+
+impl Decomposed {
+    /// `(J Jᵀ + λ I)⁻¹ v`.
+    fn damped_solve(&self, v: &Vector6<f64>, lambda: f64) -> Vector6<f64> {
+        match self {
+            Self::Svd(eig) => {
+                let mut projected = eig.eigenvectors.transpose() * v;
+                for (p, s2) in projected.iter_mut().zip(eig.eigenvalues.iter()) {
+                    *p /= s2.max(0.0) + lambda;
+                }
+                eig.eigenvectors * projected
+            }
+            Self::Normal(jjt) => (jjt + Matrix6::identity() * lambda)
+                .cholesky()
+                .map_or_else(Vector6::zeros, |c| c.solve(v)),
+        }
+    }
+
+    /// `(J Jᵀ)⁺ v` over the non-zero singular values (regularised for Cholesky).
+    fn projector_solve(&self, v: &Vector6<f64>) -> Vector6<f64> {
+        match self {
+            Self::Svd(eig) => {
+                let mut projected = eig.eigenvectors.transpose() * v;
+                for (p, s2) in projected.iter_mut().zip(eig.eigenvalues.iter()) {
+                    *p = if *s2 > 1e-8 { *p / s2 } else { 0.0 };
+                }
+                eig.eigenvectors * projected
+            }
+            Self::Normal(_) => self.damped_solve(v, 1e-8),
         }
     }
 }
@@ -139,7 +193,7 @@ impl InverseKinematicsSolver for NumericalSolver {
             let mut need_decomposition = true;
             let mut use_null_space = true;
             free.fill(true);
-            let mut eig: Option<SymmetricEigen<f64, nalgebra::U6>> = None;
+            let mut decomposed: Option<Decomposed> = None;
             for _ in 0..self.max_iterations {
                 let pos_err = error.fixed_rows::<3>(0).norm();
                 let rot_err = error.fixed_rows::<3>(3).norm();
@@ -176,18 +230,14 @@ impl InverseKinematicsSolver for NumericalSolver {
                             }
                         }
                         let jjt: Matrix6<f64> = &ws.weighted * ws.weighted.transpose();
-                        eig = Some(SymmetricEigen::new(jjt));
+                        decomposed = Some(match self.pseudo_inverse {
+                            PseudoInverse::Svd => Decomposed::Svd(SymmetricEigen::new(jjt)),
+                            PseudoInverse::Cholesky => Decomposed::Normal(jjt),
+                        });
                         need_decomposition = false;
                     }
-                    let Some(decomposition) = eig.as_ref() else { break };
-                    // Damped pseudo-inverse from the SVD J = U Σ Vᵀ (U and Σ² from J Jᵀ):
-                    // Δq = Jᵀ U diag(1 / (σ² + λ)) Uᵀ e.
-                    let ew = error.component_mul(&weights);
-                    let mut projected = decomposition.eigenvectors.transpose() * ew;
-                    for (p, s2) in projected.iter_mut().zip(decomposition.eigenvalues.iter()) {
-                        *p /= s2.max(0.0) + lambda;
-                    }
-                    let y = decomposition.eigenvectors * projected;
+                    let Some(decomposition) = decomposed.as_ref() else { break };
+                    let y = decomposition.damped_solve(&error.component_mul(&weights), lambda);
                     step.gemv_tr(1.0, &ws.weighted, &y, 0.0);
                     // Null-space posture term toward mid-limits, while far from the goal.
                     if use_null_space && n > 6 && self.null_space_gain > 0.0 && (pos_err > 1e-4 || rot_err > 1e-4) {
@@ -197,11 +247,7 @@ impl InverseKinematicsSolver for NumericalSolver {
                         }
                         // (I − J⁺J) z with J⁺J = Jᵀ U_r Σ_r⁻² U_rᵀ J over the non-zero σ.
                         let jz = &ws.weighted * &z;
-                        let mut pz = decomposition.eigenvectors.transpose() * jz;
-                        for (p, s2) in pz.iter_mut().zip(decomposition.eigenvalues.iter()) {
-                            *p = if *s2 > 1e-8 { *p / s2 } else { 0.0 };
-                        }
-                        let back = decomposition.eigenvectors * pz;
+                        let back = decomposition.projector_solve(&jz);
                         let mut projection = DVector::<f64>::zeros(n);
                         projection.gemv_tr(1.0, &ws.weighted, &back, 0.0);
                         step += z - projection;
