@@ -1,0 +1,87 @@
+"""Serving behaviour under load and shutdown, each against its own server process: graceful
+drain on SIGTERM, the concurrency limit, and the unary deadline."""
+
+from __future__ import annotations
+
+import time
+import urllib.request
+from concurrent.futures import ThreadPoolExecutor
+
+import grpc
+import numpy as np
+import pytest
+
+from graspd import GraspdError
+from graspd.process import ServerProcess
+
+
+def _far_targets(n: int) -> np.ndarray:
+    """Targets out of the Panda's reach: each numerical solve spends its whole budget."""
+    targets = np.tile(np.eye(4), (n, 1, 1))
+    targets[:, 0, 3] = 3.0
+    return targets
+
+
+def _slow_ik(server: ServerProcess, seconds: float) -> list:
+    budget_us = 20_000
+    with server.client(timeout=120) as client:
+        return client.solve_ik("panda", _far_targets(int(seconds * 1e6 / budget_us)),
+                               mode="numerical", timeout_us=budget_us)
+
+
+def _in_flight(server: ServerProcess) -> float:
+    text = urllib.request.urlopen(server.metrics_url, timeout=5).read().decode()
+    for line in text.splitlines():
+        if line.startswith("graspd_rpc_in_flight "):
+            return float(line.split()[1])
+    return 0.0
+
+
+def _wait_in_flight(server: ServerProcess, n: int, timeout: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout
+    while _in_flight(server) < n:
+        assert time.monotonic() < deadline, "call never became in-flight"
+        time.sleep(0.02)
+
+
+def test_sigterm_lets_the_in_flight_call_finish() -> None:
+    with ServerProcess() as server, ThreadPoolExecutor(1) as pool:
+        call = pool.submit(_slow_ik, server, 2.0)
+        _wait_in_flight(server, 1)
+        started = time.monotonic()
+        server.terminate()
+        results = call.result(timeout=60)
+        assert len(results) == 100
+        assert all(r.status in ("UNREACHABLE", "TIMEOUT") for r in results)
+        assert server.wait(timeout=30) == 0
+        assert time.monotonic() - started > 0.5, "the server did not wait for the call"
+        log = server.log()
+        assert "SIGTERM received" in log
+        assert "stopped" in log
+
+
+def test_calls_past_the_concurrency_limit_are_refused_while_health_answers() -> None:
+    with ServerProcess(args=["--concurrency-limit", "1"]) as server, ThreadPoolExecutor(1) as pool:
+        call = pool.submit(_slow_ik, server, 1.5)
+        _wait_in_flight(server, 1)
+        with server.client() as client:
+            with pytest.raises(GraspdError) as err:
+                client.list_robots()
+            assert err.value.code == grpc.StatusCode.RESOURCE_EXHAUSTED
+            assert "concurrency_limit" in err.value.details
+            assert client.health() == "SERVING"
+        assert len(call.result(timeout=60)) == 75
+        with server.client() as client:
+            assert client.list_robots()
+
+
+def test_a_call_past_the_deadline_is_cut_with_deadline_exceeded() -> None:
+    with ServerProcess(args=["--request-timeout-secs", "0.3"]) as server:
+        started = time.monotonic()
+        with pytest.raises(GraspdError) as err:
+            _slow_ik(server, 3.0)
+        assert err.value.code == grpc.StatusCode.DEADLINE_EXCEEDED
+        assert "deadline" in err.value.details
+        assert time.monotonic() - started < 2.5
+        with server.client() as client:
+            assert client.health() == "SERVING"
