@@ -1,0 +1,407 @@
+"""Simulation: scenes, the simulated D435, the Franka Hand and grasp trials (PyBullet)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+p = pytest.importorskip("pybullet")
+
+from graspd.sim._geometry import hull_mass_properties, random_rotation  # noqa: E402
+from graspd.sim.camera import (  # noqa: E402
+    D435,
+    D435Options,
+    SimulatedD435,
+    look_at,
+    sample_camera_pose,
+)
+from graspd.sim.frames import load_frame, main, save_frame  # noqa: E402
+from graspd.sim.hand import (  # noqa: E402
+    FINGER_JOINTS,
+    HAND_TCP_Z,
+    FrankaHand,
+    hand_urdf,
+    world_from_hand_of_grasp,
+)
+from graspd.sim.objects import (  # noqa: E402
+    ObjectSet,
+    ObjectSpec,
+    Placement,
+    Primitive,
+    PrimitiveKind,
+    data_path,
+    hard_set,
+    named_set,
+    object_specs,
+    parse_index_range,
+    random_urdfs,
+)
+from graspd.sim.scene import TABLE_TOP_Z, Scene, make_scene  # noqa: E402
+from graspd.sim.trial import Failure, run_grasp_trial  # noqa: E402
+
+
+def _box(size: float, name: str = "box") -> ObjectSpec:
+    return ObjectSpec(name, ObjectSet.HARD, primitive=Primitive(PrimitiveKind.BOX, (size,) * 3),
+                      placement=Placement.UPRIGHT)
+
+
+def _top_down_grasp(centre: np.ndarray, yaw: float) -> np.ndarray:
+    """Grasp frame approaching straight down, closing along the horizontal direction ``yaw``."""
+    g = np.eye(4)
+    g[:3, 0] = [0.0, 0.0, -1.0]
+    g[:3, 1] = [np.cos(yaw), np.sin(yaw), 0.0]
+    g[:3, 2] = np.cross(g[:3, 0], g[:3, 1])
+    g[:3, 3] = centre
+    return g
+
+
+def _ray_depth(client_id: int, world_from_camera: np.ndarray, u: np.ndarray,
+               v: np.ndarray) -> np.ndarray:
+    """z-depth along the textbook pinhole rays through (u, v) by ``rayTestBatch`` (NaN: miss)."""
+    k = D435
+    rotation, origin = world_from_camera[:3, :3], world_from_camera[:3, 3]
+    rays = np.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, np.ones_like(u)], axis=1)
+    length = 6.0
+    ends = origin + (rays * length) @ rotation.T
+    out = []
+    for i in range(0, len(ends), 5000):
+        chunk = ends[i : i + 5000]
+        hits = p.rayTestBatch([origin.tolist()] * len(chunk), chunk.tolist(),
+                              physicsClientId=client_id)
+        out += [h[2] * length if h[0] >= 0 else np.nan for h in hits]
+    return np.asarray(out)
+
+
+# -- objects and scenes ----------------------------------------------------------------------
+
+
+def test_index_ranges_and_sets() -> None:
+    assert parse_index_range("700-702,5") == [700, 701, 702, 5]
+    with pytest.raises(ValueError, match="index range"):
+        parse_index_range("seven")
+    specs = random_urdfs("700-999")
+    assert len(specs) == 300
+    assert all(s.urdf is not None and s.urdf.exists() for s in specs)
+    assert {s.name for s in named_set()} == {"duck", "teddy", "mug", "soccerball", "lego",
+                                             "jenga"}
+    assert all(s.urdf is not None and s.urdf.exists() for s in named_set())
+    assert hard_set(seed=4, count=20) == hard_set(seed=4, count=20)
+    assert hard_set(seed=4, count=20) != hard_set(seed=5, count=20)
+    kinds = {s.primitive.kind for s in hard_set(seed=0, count=10) if s.primitive}
+    assert kinds == set(PrimitiveKind)
+    assert len(object_specs("0-9+hard+named", hard_count=5)) == 10 + 5 + 6
+
+
+def test_hull_mass_properties_of_a_box() -> None:
+    rng = np.random.default_rng(0)
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-2, 2) for z in (-3, 3)], float)
+    inside = rng.uniform(-0.9, 0.9, size=(200, 3))
+    rotation = random_rotation(rng)
+    props = hull_mass_properties(np.vstack([corners, inside]) @ rotation.T)
+    assert props.volume == pytest.approx(48.0)
+    np.testing.assert_allclose(props.centroid, 0.0, atol=1e-12)
+    inertia = rotation.T @ props.inertia_about_origin @ rotation
+    np.testing.assert_allclose(inertia, np.diag([16 + 36, 4 + 36, 4 + 16]) * 48 / 12, atol=1e-9)
+
+
+def test_scenes_are_deterministic_for_a_seed() -> None:
+    specs = random_urdfs("0-699") + hard_set(seed=0, count=50)
+    poses = []
+    for seed in (3, 3, 4):
+        with make_scene(specs, seed=seed, count=5) as scene:
+            names = [scene.objects[b].name for b in scene.object_ids]
+            poses.append((names, [scene.world_from_object(b) for b in scene.object_ids]))
+            for body_id in scene.object_ids:
+                xy = scene.world_from_object(body_id)[:2, 3]
+                assert np.all(np.abs(xy) < 0.3)
+                assert scene.lowest_point_z(body_id) == pytest.approx(TABLE_TOP_Z, abs=0.08)
+    assert poses[0][0] == poses[1][0]
+    for a, b in zip(poses[0][1], poses[1][1], strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert poses[0][0] != poses[2][0]
+
+
+def test_scenes_coexist_and_objects_can_be_removed() -> None:
+    with Scene(seed=0) as one, Scene(seed=0) as two:
+        assert one.client_id != two.client_id
+        a = one.add_object(_box(0.07))
+        two.add_object(_box(0.04))
+        assert len(one.objects) == len(two.objects) == 1
+        assert a.mass == pytest.approx(500 * 0.07**3)  # 0.1715 kg from the hull volume
+        assert two.objects[two.object_ids[0]].mass == pytest.approx(0.05)  # the floor
+        info = p.getDynamicsInfo(a.body_id, -1, physicsClientId=one.client_id)
+        assert info[0] == pytest.approx(a.mass)
+        assert info[1] == pytest.approx(1.0)  # object friction; × 0.5 at the fingers
+        # at rest on the table; velocities zeroed
+        assert one.lowest_point_z(a.body_id) == pytest.approx(TABLE_TOP_Z, abs=2e-3)
+        linear, angular = p.getBaseVelocity(a.body_id, physicsClientId=one.client_id)
+        assert np.allclose(linear, 0.0)
+        assert np.allclose(angular, 0.0)
+        one.remove_object(a.body_id)
+        assert one.object_ids == []
+        with pytest.raises(KeyError):
+            one.remove_object(a.body_id)
+
+
+def test_every_named_and_hard_object_rests_on_the_table() -> None:
+    for spec in named_set() + hard_set(seed=1, count=5):
+        with Scene(seed=2) as scene:
+            obj = scene.add_object(spec)
+            # the lowest collision vertex touches the table (within the 1 mm hull margin)
+            assert scene.lowest_point_z(obj.body_id) == pytest.approx(TABLE_TOP_Z, abs=2.5e-3)
+            assert obj.mass >= 0.05
+
+
+# -- camera -----------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def clutter() -> Scene:
+    scene = make_scene(random_urdfs("0-699") + hard_set(seed=0, count=50), seed=11, count=5)
+    yield scene
+    scene.close()
+
+
+def _rolled(world_from_camera: np.ndarray, angle: float) -> np.ndarray:
+    roll = np.eye(4)
+    roll[:2, :2] = [[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]]
+    return world_from_camera @ roll
+
+
+def test_rendered_depth_matches_ray_test_without_half_pixel_offset(clutter: Scene) -> None:
+    pose = _rolled(sample_camera_pose(np.random.default_rng(5)), 0.7)
+    camera = SimulatedD435(clutter.client_id)
+    depth = camera.ideal_depth(pose)
+    v, u = np.mgrid[0 : D435.height : 4, 0 : D435.width : 4]
+    v, u = v.ravel(), u.ravel()
+    keep = np.isfinite(depth[v, u])
+    v, u = v[keep], u[keep]
+    rendered = depth[v, u]
+    errors = {}
+    for du, dv in [(0.0, 0.0), (0.5, 0.0), (0.0, 0.5), (-0.5, 0.0), (0.0, -0.5)]:
+        ray = _ray_depth(clutter.client_id, pose, u + du, v + dv)
+        errors[du, dv] = np.nanmedian(np.abs(ray - rendered))
+    assert errors[0.0, 0.0] < 2e-5  # micrometres: the half pixel is corrected
+    assert all(e > 5 * errors[0.0, 0.0] for k, e in errors.items() if k != (0.0, 0.0))
+
+
+def test_deprojected_points_agree_with_ray_test(clutter: Scene) -> None:
+    pose = sample_camera_pose(np.random.default_rng(6))
+    options = D435Options(noise_coefficient=0.0)
+    frame = SimulatedD435(clutter.client_id, options=options).capture(pose)
+    assert frame.depth_mm.shape == (480, 640)
+    assert frame.depth_mm.dtype == np.uint16
+    assert frame.depth_m.dtype == np.float32
+    points = frame.deproject()
+    v, u = np.nonzero(frame.valid)
+    assert points.shape == (len(v), 3)
+    assert points.dtype == np.float32
+    sample = slice(None, None, 13)
+    ray = _ray_depth(clutter.client_id, pose, u[sample].astype(float), v[sample].astype(float))
+    rays = np.stack([(u[sample] - 320.0) / 385.0, (v[sample] - 240.0) / 385.0,
+                     np.ones(len(ray))], axis=1)
+    error = np.linalg.norm(points[sample] - rays * ray[:, None], axis=1)
+    hit = np.isfinite(error)
+    assert hit.mean() > 0.995  # a few rays graze past silhouettes
+    table = (frame.segmentation[v, u] == clutter.table_id)[sample]
+    assert np.median(error[hit & table]) < 0.6e-3  # the 1 mm quantisation
+    # objects: their convex hulls are drawn; collision adds Bullet's ~1 mm margin around them
+    assert np.median(error[hit & ~table]) < 2.5e-3
+    assert np.percentile(error[hit], 99) < 5e-3  # a few mm, at depth edges only
+    # and in the world frame, the table top is at z = 0
+    world = frame.points_in_world()
+    table = frame.segmentation[v, u] == clutter.table_id
+    assert np.abs(world[table, 2] - TABLE_TOP_Z).max() < 2e-3
+
+
+@pytest.fixture(scope="module")
+def tower() -> tuple[Scene, int]:
+    """A 10 cm tall, 5 cm wide box on the table, seen from 0.6 m straight above."""
+    scene = Scene(seed=0)
+    spec = ObjectSpec("tower", ObjectSet.HARD,
+                      primitive=Primitive(PrimitiveKind.BOX, (0.05, 0.05, 0.1)),
+                      placement=Placement.UPRIGHT)
+    obj = scene.add_object(spec)
+    yaw = np.eye(4)
+    yaw[:3, :3] = scene.world_from_object(obj.body_id)[:3, :3]
+    p.resetBasePositionAndOrientation(obj.body_id, [0, 0, 0.05], [0, 0, 0, 1],
+                                      physicsClientId=scene.client_id)
+    yield scene, obj.body_id
+    scene.close()
+
+
+def _overhead() -> np.ndarray:
+    return look_at([0.0, 0.0, 0.6], [0.0, 0.0, 0.0], up=(0.0, 1.0, 0.0))
+
+
+def test_noise_model_and_quantisation(tower: tuple[Scene, int]) -> None:
+    scene, _ = tower
+    camera = SimulatedD435(scene.client_id)
+    ideal = camera.ideal_depth(_overhead())
+    clean = camera.capture(_overhead(), noise=False)
+    valid = clean.valid
+    np.testing.assert_array_equal(clean.depth_mm[valid], np.rint(ideal[valid] * 1000))
+    table = valid & (np.abs(ideal - 0.6) < 1e-4)
+    assert table.sum() > 100_000
+    frame = camera.capture(_overhead(), seed=1)
+    residual = frame.depth_m[table].astype(np.float64) - ideal[table]
+    # σ(z) = 0.001·z² of Gaussian noise, then 1 mm steps (not independent at z = 600 mm exactly)
+    draws = np.random.default_rng(0).normal(0.6, 0.001 * 0.6**2, size=1_000_000)
+    sigma = np.std(np.rint(draws * 1000.0) / 1000.0 - 0.6)
+    assert sigma == pytest.approx(0.4e-3, abs=0.05e-3)
+    assert np.std(residual) == pytest.approx(sigma, rel=0.1)
+    assert abs(np.mean(residual)) < 5e-5
+    np.testing.assert_allclose(frame.depth_m * 1000.0, np.rint(frame.depth_m * 1000.0),
+                               atol=1e-3)
+    np.testing.assert_array_equal(camera.capture(_overhead(), seed=1).depth_mm, frame.depth_mm)
+    assert not np.array_equal(camera.capture(_overhead(), seed=2).depth_mm, frame.depth_mm)
+
+
+def test_range_limits(tower: tuple[Scene, int]) -> None:
+    scene, _ = tower
+    ideal = SimulatedD435(scene.client_id).ideal_depth(_overhead())
+    options = D435Options(min_range=0.55, max_range=0.65, baseline=0.0, noise_coefficient=0.0)
+    frame = SimulatedD435(scene.client_id, options=options).capture(_overhead())
+    inside = np.isfinite(ideal) & (ideal >= 0.55) & (ideal <= 0.65)
+    np.testing.assert_array_equal(frame.valid, inside)
+    assert not frame.valid[ideal < 0.51].any()  # the tower's top, 0.5 m away
+    assert inside.any()
+    assert (~inside).any()
+
+
+def test_stereo_shadow_of_the_baseline(tower: tuple[Scene, int]) -> None:
+    scene, tower_id = tower
+    no_stereo = D435Options(baseline=0.0, noise_coefficient=0.0)
+    full = SimulatedD435(scene.client_id, options=no_stereo).capture(_overhead())
+    stereo = SimulatedD435(scene.client_id, options=D435Options(noise_coefficient=0.0))
+    frame = stereo.capture(_overhead())
+    assert full.valid.all()  # the table fills the view
+    lost = full.valid & ~frame.valid
+    # the band at the left the second imager (50 mm to the right) does not see: fx·b/z
+    band = 385.0 * 0.05 / 0.6
+    assert lost[:, : int(band) - 1].all()
+    assert not lost[:, int(band) + 2 :][frame.segmentation[:, int(band) + 2 :] < 0].any()
+    # the shadow: table beside the tower's left edge, b·h/(H − h) = 1 cm ≈ 6.4 px wide
+    assert not lost[:, int(band) + 2 :][frame.segmentation[:, int(band) + 2 :] == tower_id].any()
+    row = 240
+    columns = np.flatnonzero(frame.segmentation[row] == tower_id)
+    left, right = columns.min(), columns.max()
+    shadow = np.flatnonzero(lost[row, int(band) + 2 :]) + int(band) + 2
+    assert len(shadow) == pytest.approx(385.0 * 0.05 * 0.1 / 0.5 / 0.6, abs=1.5)
+    assert shadow.max() == left - 1
+    assert shadow.min() > left - 10
+    assert not lost[row, right + 1 :].any()
+
+
+def test_save_and_load_frames(tmp_path: Path, clutter: Scene) -> None:
+    pose = sample_camera_pose(np.random.default_rng(8))
+    frame = SimulatedD435(clutter.client_id).capture(pose, seed=3, rgb=True)
+    assert frame.rgb is not None
+    assert frame.rgb.shape == (480, 640, 3)
+    back = load_frame(save_frame(tmp_path / "frame.npz", frame))
+    np.testing.assert_array_equal(back.depth_mm, frame.depth_mm)
+    np.testing.assert_array_equal(back.world_from_camera, frame.world_from_camera)
+    assert back.intrinsics == D435
+    np.testing.assert_array_equal(back.deproject(), frame.deproject())
+    with np.load(tmp_path / "frame.npz") as data:
+        assert data["depth_mm"].dtype == np.uint16
+        np.testing.assert_array_equal(data["intrinsics"], [385.0, 385.0, 320.0, 240.0])
+    out = tmp_path / "cli.npz"
+    assert main(["--seed", "2", "--objects", "700-999", "--clutter", "3", "--out", str(out)]) == 0
+    cli = load_frame(out)
+    assert cli.valid.mean() > 0.5
+    distance = np.linalg.norm(cli.world_from_camera[:3, 3])
+    assert 0.5 <= distance <= 0.7
+    elevation = np.degrees(np.arcsin(cli.world_from_camera[2, 3] / distance))
+    assert 40.0 <= elevation <= 70.0
+
+
+# -- hand and trials --------------------------------------------------------------------------
+
+
+def test_hand_tcp_matches_the_urdf_geometry() -> None:
+    text = hand_urdf().read_text()
+    assert "mimic" not in text
+    assert 'lateral_friction value="0.5"' in text
+    mesh = data_path() / "franka_panda" / "meshes" / "collision" / "finger.obj"
+    vertices = np.array([[float(x) for x in line.split()[1:4]]
+                         for line in mesh.read_text().splitlines() if line.startswith("v ")])
+    pad = vertices[vertices[:, 1] < 1e-3]  # the inner face of the finger
+    joint_z = 0.0584  # panda_finger_joint1 origin
+    assert joint_z + (pad[:, 2].min() + pad[:, 2].max()) / 2 == pytest.approx(HAND_TCP_Z,
+                                                                              abs=1e-3)
+
+
+def test_hand_closes_along_the_grasp_y_axis() -> None:
+    rng = np.random.default_rng(1)
+    with Scene(seed=0) as scene:
+        for _ in range(3):
+            grasp = np.eye(4)
+            grasp[:3, :3] = random_rotation(rng)
+            grasp[:3, 3] = [0.0, 0.0, 0.5]
+            hand = FrankaHand(scene.client_id, world_from_hand_of_grasp(grasp), width=0.06)
+            scene.step(5)
+            pads = []
+            for joint in FINGER_JOINTS:
+                state = p.getLinkState(hand.body_id, joint, computeForwardKinematics=True,
+                                       physicsClientId=scene.client_id)
+                finger = np.array(state[4])
+                pads.append(finger + grasp[:3, 0] * (HAND_TCP_Z - 0.0584))
+            left, right = pads
+            np.testing.assert_allclose((left + right) / 2, grasp[:3, 3], atol=1e-3)
+            across = left - right
+            assert np.linalg.norm(across) == pytest.approx(0.06, abs=1e-3)
+            assert abs(across @ grasp[:3, 1]) / np.linalg.norm(across) > 0.9999
+            palm = hand.world_from_hand()[:3, 3]
+            assert (grasp[:3, 3] - palm) @ grasp[:3, 0] == pytest.approx(HAND_TCP_Z, abs=1e-3)
+            hand.remove()
+
+
+def _box_grasp(scene: Scene, body_id: int, offset: tuple[float, float, float] = (0, 0, 0),
+               turn: float = 0.0) -> np.ndarray:
+    pose = scene.world_from_object(body_id)
+    yaw = np.arctan2(pose[1, 0], pose[0, 0]) + turn
+    return _top_down_grasp(pose[:3, 3] + np.asarray(offset), yaw)
+
+
+def test_top_down_grasp_of_a_box_succeeds_and_beside_it_fails() -> None:
+    with Scene(seed=0) as scene:
+        box = scene.add_object(_box(0.04))
+        result = run_grasp_trial(scene, _box_grasp(scene, box.body_id), 0.04)
+        assert result.success, result
+        assert result.failure is None
+        assert result.object_id == box.body_id
+        assert result.object_height > 0.18
+        assert result.width == pytest.approx(0.04, abs=3e-3)
+        assert p.getNumBodies(physicsClientId=scene.client_id) == 2  # hand removed
+    with Scene(seed=0) as scene:
+        box = scene.add_object(_box(0.04))
+        result = run_grasp_trial(scene, _box_grasp(scene, box.body_id, (0.1, 0.0, 0.0)), 0.04)
+        assert not result.success
+        assert result.failure is Failure.EMPTY
+
+
+def test_grasp_failures_touched_table_blocked_too_wide() -> None:
+    with Scene(seed=0) as scene:
+        box = scene.add_object(_box(0.04))
+        low = _box_grasp(scene, box.body_id, (0.0, 0.0, -0.015))  # fingertips in the table
+        assert run_grasp_trial(scene, low, 0.04).failure is Failure.TOUCHED_TABLE
+        assert run_grasp_trial(scene, low, 0.1).failure is Failure.TOO_WIDE
+    with Scene(seed=0) as scene:
+        wide = scene.add_object(_box(0.1))  # wider than the opening: the fingers land on it
+        result = run_grasp_trial(scene, _box_grasp(scene, wide.body_id), 0.08)
+        assert result.failure is Failure.BLOCKED
+
+
+@pytest.mark.slow
+def test_clutter_clearing_runs() -> None:
+    with make_scene(random_urdfs("0-699"), seed=2, count=5) as scene:
+        for body_id in scene.object_ids:
+            pose = scene.world_from_object(body_id)
+            result = run_grasp_trial(scene, _top_down_grasp(pose[:3, 3], 0.0), 0.05)
+            assert result.failure is None or isinstance(result.failure, Failure)
+            if result.success:
+                scene.remove_object(body_id)
+            scene.settle()

@@ -1,0 +1,273 @@
+//! One grasp candidate and the hand-placement check that makes it: given a hand frame, the
+//! points near the hand (through the scene's kd-tree) are taken into the frame; for each
+//! fingertip depth, deepest first, the fingers and palm must be free of scene points (parry
+//! cuboids) and clear of the table (parry half-space), the closing region must hold enough
+//! points, and the contacts are the outermost points between the fingers along the closing axis.
+
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use parry3d::math::{Pose, Rot3, Vec3};
+use parry3d::query::PointQuery;
+use parry3d::shape::{Cuboid, HalfSpace};
+
+use crate::gripper::Gripper;
+use crate::scene::GraspScene;
+
+/// How a candidate was generated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    /// From an antipodal pair of surface points.
+    Antipodal,
+    /// From a surface point's normal as the approach (GPD-style).
+    NormalAligned,
+}
+
+/// A collision-free, non-empty hand placement.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    /// The grasp frame in the world: origin at the contacts' midpoint, x approach, y closing.
+    pub world_from_grasp: Isometry3<f32>,
+    /// Opening at the contacts.
+    pub width: f32,
+    /// Fingertip position along the approach, in the grasp frame (how far the tips reach past
+    /// the contact line).
+    pub depth: f32,
+    /// The contacts on the −y and +y fingers.
+    pub contacts: [Point3<f32>; 2],
+    /// Outward surface normals at the contacts.
+    pub contact_normals: [Vector3<f32>; 2],
+    /// The object the contacts belong to.
+    pub object_id: u32,
+    /// Scene points between the fingers.
+    pub points_in_hand: u32,
+    /// The generator.
+    pub source: Source,
+}
+
+/// Why a hand placement was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Rejection {
+    /// Fingers or palm hit scene points or the table at every depth tried.
+    Collided,
+    /// Too few points between the fingers.
+    Empty,
+    /// The object is wider than the gripper opens (or narrower than it closes).
+    OutOfRange,
+    /// The approach is outside the requested cone.
+    Approach,
+    /// The grasp centre is outside the workspace.
+    Workspace,
+}
+
+/// Reusable buffers of one worker.
+#[derive(Debug, Default)]
+pub struct Scratch {
+    neighbours: Vec<u32>,
+    local: Vec<(Vector3<f32>, u32)>,
+}
+
+/// Settings of a hand-placement check.
+#[derive(Debug, Clone, Copy)]
+pub struct PlacementParams {
+    /// Fingertip depths to try, deepest first (grasp-frame x of the fingertips relative to the
+    /// frame origin handed in).
+    pub tips: [f32; 3],
+    /// Fewest points between the fingers.
+    pub min_points: u32,
+    /// Margin kept between the object and the fingers' full opening.
+    pub width_margin: f32,
+    /// Clearance the hand keeps from the table.
+    pub table_clearance: f32,
+}
+
+fn vec3(v: &Vector3<f32>) -> Vec3 {
+    Vec3::new(v.x, v.y, v.z)
+}
+
+/// Takes the scene points near `origin` into the hand frame `world_from_hand` (rotation only;
+/// origin at `origin`) once, for several placement checks with the same frame.
+pub fn gather(
+    scene: &GraspScene,
+    gripper: &Gripper,
+    origin: &Point3<f32>,
+    rotation: &Rotation3<f32>,
+    max_tip: f32,
+    scratch: &mut Scratch,
+) {
+    scene.within(origin, gripper.bounding_radius(max_tip), &mut scratch.neighbours);
+    scratch.local.clear();
+    let inverse = rotation.inverse();
+    for &index in &scratch.neighbours {
+        if let Some(p) = scene.points.get(index as usize) {
+            scratch.local.push((inverse * (p - origin), index));
+        }
+    }
+}
+
+/// Checks the hand at `origin` with axes `rotation` (columns x = approach, y = closing, z) over
+/// the gathered points; returns the best placement or why there is none.
+pub fn place(
+    scene: &GraspScene,
+    gripper: &Gripper,
+    origin: &Point3<f32>,
+    rotation: &Rotation3<f32>,
+    params: &PlacementParams,
+    source: Source,
+    scratch: &Scratch,
+) -> Result<Candidate, Rejection> {
+    let opening = gripper.max_width;
+    let mut why = Rejection::Empty;
+    let table = scene.table.map(|plane| {
+        (
+            HalfSpace::new(vec3(&plane.normal)),
+            Pose::from_translation(vec3(&(-plane.normal * (plane.d + params.table_clearance)))),
+        )
+    });
+    let q = UnitQuaternion::from_rotation_matrix(rotation);
+    let hand_rotation = Rot3::from_xyzw(q.i, q.j, q.k, q.w);
+    for &tip in &params.tips {
+        let boxes = gripper.boxes(tip, opening, 0.0);
+        let (closing_centre, closing_half) = boxes.closing;
+        let closing = Cuboid::new(vec3(&closing_half));
+        let mut count = 0_u32;
+        let (mut low, mut high) = ((f32::INFINITY, 0_u32), (f32::NEG_INFINITY, 0_u32));
+        for (l, index) in &scratch.local {
+            if closing.contains_local_point(vec3(&(l - closing_centre))) {
+                count += 1;
+                if l.y < low.0 {
+                    low = (l.y, *index);
+                }
+                if l.y > high.0 {
+                    high = (l.y, *index);
+                }
+            }
+        }
+        if count < params.min_points {
+            continue;
+        }
+        let width = high.0 - low.0;
+        if width > opening - 2.0 * params.width_margin || width < gripper.min_width {
+            why = Rejection::OutOfRange;
+            continue;
+        }
+        // Centre the fingers on the object along the closing axis.
+        let shift = (high.0 + low.0) / 2.0;
+        let boxes = gripper.boxes(tip, opening, shift);
+        let solids = [boxes.fingers[0], boxes.fingers[1], boxes.palm];
+        let cuboids = solids.map(|(_, half)| Cuboid::new(vec3(&half)));
+        let hit = scratch.local.iter().any(|(l, _)| {
+            solids
+                .iter()
+                .zip(&cuboids)
+                .any(|((centre, _), cuboid)| cuboid.contains_local_point(vec3(&(l - centre))))
+        });
+        let hit_table = table.as_ref().is_some_and(|(half_space, table_pose)| {
+            solids.iter().zip(&cuboids).any(|((centre, _), cuboid)| {
+                let centre_in_world = origin + rotation * centre;
+                let pose = Pose::from_parts(vec3(&centre_in_world.coords), hand_rotation);
+                parry3d::query::intersection_test(&pose, cuboid, table_pose, half_space)
+                    .map_or(true, |hit| hit.intersecting)
+            })
+        });
+        if hit || hit_table {
+            why = Rejection::Collided;
+            continue;
+        }
+        let (Some((a, na, object_id)), Some((b, nb, _))) = (scene.point(low.1), scene.point(high.1)) else {
+            continue;
+        };
+        let midpoint = Point3::from((a.coords + b.coords) / 2.0);
+        let x_of_mid = (rotation.inverse() * (midpoint - origin)).x;
+        return Ok(Candidate {
+            world_from_grasp: Isometry3::from_parts(
+                Translation3::from(midpoint.coords),
+                UnitQuaternion::from_rotation_matrix(rotation),
+            ),
+            width,
+            depth: tip - x_of_mid,
+            contacts: [a, b],
+            contact_normals: [na, nb],
+            object_id,
+            points_in_hand: count,
+            source,
+        });
+    }
+    Err(why)
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::scene::Plane;
+
+    /// A 4 cm cube of points (2 mm grid) standing on the table at the origin.
+    pub(crate) fn cube_scene() -> GraspScene {
+        let mut points = Vec::new();
+        let mut normals = Vec::new();
+        let n = 20;
+        let step = 0.04 / n as f32;
+        for i in 0..=n {
+            for j in 0..=n {
+                let u = -0.02 + i as f32 * step;
+                let v = -0.02 + j as f32 * step;
+                // top (without its edges, which belong to the sides), ±x, ±y faces
+                if i > 0 && i < n && j > 0 && j < n {
+                    points.push(Point3::new(u, v, 0.04));
+                    normals.push(Vector3::z());
+                }
+                for (sign, axis) in [(1.0, 0), (-1.0, 0), (1.0, 1), (-1.0, 1)] {
+                    let h = 0.02 + v;
+                    let p = if axis == 0 { Point3::new(0.02 * sign, u, h) } else { Point3::new(u, 0.02 * sign, h) };
+                    points.push(p);
+                    normals.push(if axis == 0 { Vector3::x() * sign } else { Vector3::y() * sign });
+                }
+            }
+        }
+        let labels = vec![0; points.len()];
+        let table = Plane { normal: Vector3::z(), d: 0.0 };
+        GraspScene::new(points, normals, labels, Some(table)).unwrap()
+    }
+
+    fn top_down() -> Rotation3<f32> {
+        // x = -z (down), y = world x, z = x × y
+        let x = -Vector3::z();
+        let y = Vector3::x();
+        Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, x.cross(&y)]))
+    }
+
+    fn params() -> PlacementParams {
+        PlacementParams { tips: [0.03, 0.02, 0.01], min_points: 10, width_margin: 0.002, table_clearance: 0.002 }
+    }
+
+    #[test]
+    fn top_down_grasp_of_a_cube_is_found_and_centred() {
+        let scene = cube_scene();
+        let g = Gripper::franka_hand();
+        let origin = Point3::new(0.005, 0.0, 0.04);
+        let mut scratch = Scratch::default();
+        gather(&scene, &g, &origin, &top_down(), 0.03, &mut scratch);
+        let c = place(&scene, &g, &origin, &top_down(), &params(), Source::NormalAligned, &scratch).unwrap();
+        assert!((c.width - 0.04).abs() < 1e-5, "{}", c.width);
+        // Centred on the cube along x (the closing axis), below the top face.
+        let t = c.world_from_grasp.translation.vector;
+        assert!(t.x.abs() < 1e-5 && t.z < 0.04, "{t:?}");
+        // The palm stays above the table: the deepest tip that keeps it clear was taken.
+        assert!(c.depth > 0.0);
+        assert_eq!(c.contact_normals[0], -Vector3::x());
+        assert_eq!(c.contact_normals[1], Vector3::x());
+    }
+
+    #[test]
+    fn a_hand_beside_the_cube_is_empty_and_one_in_the_table_collides() {
+        let scene = cube_scene();
+        let g = Gripper::franka_hand();
+        let mut scratch = Scratch::default();
+        let beside = Point3::new(0.2, 0.0, 0.04);
+        gather(&scene, &g, &beside, &top_down(), 0.03, &mut scratch);
+        assert_eq!(place(&scene, &g, &beside, &top_down(), &params(), Source::NormalAligned, &scratch), Err(Rejection::Empty));
+        // Reaching 5 cm below the top face puts the fingertips under the table.
+        let deep = PlacementParams { tips: [0.06, 0.055, 0.05], ..params() };
+        let origin = Point3::new(0.0, 0.0, 0.04);
+        gather(&scene, &g, &origin, &top_down(), 0.06, &mut scratch);
+        assert_eq!(place(&scene, &g, &origin, &top_down(), &deep, Source::NormalAligned, &scratch), Err(Rejection::Collided));
+    }
+}

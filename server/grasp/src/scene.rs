@@ -1,0 +1,116 @@
+//! The scene a planner works on: object points with normals and object labels, the table plane,
+//! and a kd-tree over the points for neighbourhood queries. All in the world frame.
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::{Point3, Vector3};
+
+/// A plane n·p + d = 0 with unit normal n pointing up (away from the table's underside).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plane {
+    /// Unit normal.
+    pub normal: Vector3<f32>,
+    /// Offset.
+    pub d: f32,
+}
+
+impl Plane {
+    /// Signed distance of a point (positive above).
+    pub fn distance(&self, p: &Point3<f32>) -> f32 {
+        self.normal.dot(&p.coords) + self.d
+    }
+}
+
+/// A segmented scene ready for grasp sampling.
+pub struct GraspScene {
+    /// Object points (table removed), world frame.
+    pub points: Vec<Point3<f32>>,
+    /// Unit outward normals, one per point.
+    pub normals: Vec<Vector3<f32>>,
+    /// Object id per point.
+    pub labels: Vec<u32>,
+    /// The table, kept as an obstacle.
+    pub table: Option<Plane>,
+    tree: ImmutableKdTree<f32, 3>,
+}
+
+impl std::fmt::Debug for GraspScene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GraspScene")
+            .field("points", &self.points.len())
+            .field("table", &self.table)
+            .finish_non_exhaustive()
+    }
+}
+
+/// A scene that cannot be planned on.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SceneError {
+    /// Points, normals and labels differ in length.
+    #[error("scene: {points} points but {normals} normals and {labels} labels")]
+    Lengths {
+        /// Points.
+        points: usize,
+        /// Normals.
+        normals: usize,
+        /// Labels.
+        labels: usize,
+    },
+}
+
+impl GraspScene {
+    /// A scene from object points, their normals and labels, and the table if any.
+    pub fn new(
+        points: Vec<Point3<f32>>,
+        normals: Vec<Vector3<f32>>,
+        labels: Vec<u32>,
+        table: Option<Plane>,
+    ) -> Result<Self, SceneError> {
+        if points.len() != normals.len() || points.len() != labels.len() {
+            return Err(SceneError::Lengths {
+                points: points.len(),
+                normals: normals.len(),
+                labels: labels.len(),
+            });
+        }
+        let coords: Vec<[f32; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let tree = ImmutableKdTree::new_from_slice(&coords).unwrap_or_default();
+        Ok(Self {
+            points,
+            normals,
+            labels,
+            table,
+            tree,
+        })
+    }
+
+    /// Indices of the points within `radius` of `centre`, unsorted.
+    pub fn within(&self, centre: &Point3<f32>, radius: f32, out: &mut Vec<u32>) {
+        out.clear();
+        if self.points.is_empty() {
+            return;
+        }
+        let found = self
+            .tree
+            .query(&[centre.x, centre.y, centre.z])
+            .within::<SquaredEuclidean<f32>>(radius * radius)
+            .unsorted()
+            .execute();
+        out.extend(found.iter().map(|item| item.item));
+    }
+
+    /// The point and normal at an index.
+    pub fn point(&self, index: u32) -> Option<(Point3<f32>, Vector3<f32>, u32)> {
+        let i = index as usize;
+        Some((*self.points.get(i)?, *self.normals.get(i)?, *self.labels.get(i)?))
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Whether there are no object points.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+}
