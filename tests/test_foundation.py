@@ -58,11 +58,11 @@ def test_reflection_lists_the_service_and_its_methods(client: Client) -> None:
 def test_a_40_mib_request_is_accepted(client: Client) -> None:
     request = _cloud_request(40 * MIB)
     assert request.ByteSize() > 40 * MIB
-    # Decoded whole and handed to the method, which answers for itself (not built yet).
-    with pytest.raises(grpc.RpcError) as err:
-        client.stub.PlanGrasps(request, timeout=60)
-    assert err.value.code() == grpc.StatusCode.UNIMPLEMENTED, err.value.details()
-    assert "PlanGrasps" in err.value.details()
+    # Decoded whole and planned on: every point is at one spot, so there is nothing to grasp.
+    response = client.stub.PlanGrasps(request, timeout=120)
+    assert response.counts.input_points == 40 * MIB // 12
+    assert response.counts.invalid_points == 0
+    assert len(response.grasps) == 0
 
 
 def test_a_request_over_the_limit_is_refused_clearly(client: Client) -> None:
@@ -88,6 +88,7 @@ def test_metrics_count_the_calls_made(server: ServerProcess, client: Client) -> 
 
 
 def test_unbuilt_methods_answer_unimplemented_with_a_message(client: Client) -> None:
+    # Policy serving is the one part not built yet.
     with pytest.raises(grpc.RpcError) as err:
         client.stub.StepPolicy(policy_pb2.StepPolicyRequest(model="none"), timeout=10)
     assert err.value.code() == grpc.StatusCode.UNIMPLEMENTED

@@ -6,6 +6,7 @@
 
 pub mod config;
 pub mod learned;
+pub mod planning;
 pub mod robots;
 pub mod rpc;
 pub mod server;

@@ -87,6 +87,32 @@ def _ik(client: Client, args: argparse.Namespace) -> int:
     return 0 if result.solved else 1
 
 
+def _plan(client: Client, args: argparse.Namespace) -> int:
+    from graspd.cloud_io import read_cloud
+
+    points = read_cloud(args.cloud)
+    world_from_camera = np.load(args.world_from_camera) if args.world_from_camera else None
+    result = client.plan_grasps(points=points, world_from_camera=world_from_camera,
+                                max_grasps=args.max_grasps, ranking=args.ranking,
+                                gripper=args.gripper, seed=args.seed)
+    if args.json:
+        _print(json.dumps({
+            "grasps": [{"pose_in_world": g.pose_in_world.round(6).tolist(), "width": g.width,
+                        "rank": g.rank, "object_id": g.object_id} for g in result.grasps],
+            "timings_ms": result.timings_ms, "counts": result.counts,
+        }))
+        return 0
+    _print(f"{len(points)} points, {len(result.grasps)} grasps "
+           f"({sum(result.timings_ms.values()):.1f} ms in the server)")
+    for i, g in enumerate(result.grasps):
+        t = g.pose_in_world[:3, 3]
+        a = g.pose_in_world[:3, 0]
+        _print(f"{i:>2}  rank {g.rank:.3f}  object {g.object_id}  width {g.width * 1000:.1f} mm  "
+               f"at ({t[0]:+.3f}, {t[1]:+.3f}, {t[2]:+.3f})  approach "
+               f"({a[0]:+.2f}, {a[1]:+.2f}, {a[2]:+.2f})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="graspctl", description="Talk to a graspd server.")
     parser.add_argument(
@@ -123,6 +149,17 @@ def build_parser() -> argparse.ArgumentParser:
     ik.add_argument("--all", action="store_true", help="every solution, not only the best")
     ik.add_argument("--seed", type=float, nargs="+", help="seed configuration")
     ik.set_defaults(run=_ik)
+
+    plan = commands.add_parser("plan", help="plan grasps on a cloud file (.ply, .pcd, .npy)")
+    plan.add_argument("cloud", help="points in the camera frame, metres")
+    plan.add_argument("--world-from-camera", help=".npy file with the 4x4 camera pose")
+    plan.add_argument("--max-grasps", type=int, default=10)
+    plan.add_argument("--ranking", choices=["auto", "analytic", "learned", "random"],
+                      default="auto")
+    plan.add_argument("--gripper", default="franka_hand")
+    plan.add_argument("--seed", type=int, default=0)
+    plan.add_argument("--json", action="store_true")
+    plan.set_defaults(run=_plan)
 
     models = commands.add_parser("models", help="the models the server has loaded")
     models.set_defaults(run=_models)

@@ -15,9 +15,21 @@ from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
 
 from graspd.errors import GraspdError
 from graspd.geometry import matrix_from_pose, pose_from_matrix
-from graspd.v1 import kinematics_pb2, policy_pb2, service_pb2_grpc
+from graspd.v1 import geometry_pb2, grasps_pb2, kinematics_pb2, policy_pb2, service_pb2_grpc
 
-__all__ = ["DEFAULT_ADDRESS", "Client", "IkResult", "JointInfo", "ModelInfo", "RobotInfo"]
+__all__ = [
+    "DEFAULT_ADDRESS",
+    "Client",
+    "Grasp",
+    "IkResult",
+    "JointInfo",
+    "ModelInfo",
+    "PlanResult",
+    "RobotInfo",
+]
+
+_RANKINGS = {"auto": grasps_pb2.RANKING_AUTO, "analytic": grasps_pb2.RANKING_ANALYTIC,
+             "learned": grasps_pb2.RANKING_LEARNED, "random": grasps_pb2.RANKING_RANDOM}
 
 _IK_MODES = {"auto": kinematics_pb2.IK_MODE_AUTO, "analytic": kinematics_pb2.IK_MODE_ANALYTIC,
              "numerical": kinematics_pb2.IK_MODE_NUMERICAL}
@@ -115,6 +127,72 @@ def _poses(matrices: npt.ArrayLike, name: str) -> list[object]:
     if m.shape[-2:] != (4, 4) or m.ndim not in (2, 3):
         raise ValueError(f"{name}: expected a 4x4 matrix or (N, 4, 4), got shape {m.shape}")
     return [pose_from_matrix(x) for x in m.reshape(-1, 4, 4)]
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """One planned grasp. Poses are 4x4 matrices; the grasp frame has x = approach, y = closing
+    axis, origin at the contacts' midpoint."""
+
+    pose_in_world: npt.NDArray[np.float64]
+    pose_in_camera: npt.NDArray[np.float64]
+    tcp_in_world: npt.NDArray[np.float64]
+    flange_in_world: npt.NDArray[np.float64]
+    width: float
+    depth: float
+    contacts_in_camera: npt.NDArray[np.float64]
+    rank: float
+    analytic: float
+    learned: float
+    epsilon: float
+    min_force_closure_friction: float
+    object_id: int
+    tcp_in_base: npt.NDArray[np.float64] | None
+    joints: npt.NDArray[np.float64] | None
+    path: npt.NDArray[np.float64] | None
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """The answer of PlanGrasps: grasps best first, stage timings (ms) and counts."""
+
+    grasps: list[Grasp]
+    timings_ms: dict[str, float]
+    counts: dict[str, int]
+    table_plane: tuple[float, float, float, float]
+    ranking: str
+
+
+def _vec(v: geometry_pb2.Vector3) -> list[float]:
+    return [v.x, v.y, v.z]
+
+
+def _grasp(g: grasps_pb2.Grasp) -> Grasp:
+    reach = g.HasField("pose_in_base")
+    return Grasp(
+        pose_in_world=matrix_from_pose(g.pose_in_world),
+        pose_in_camera=matrix_from_pose(g.pose_in_camera),
+        tcp_in_world=matrix_from_pose(g.tcp_in_world),
+        flange_in_world=matrix_from_pose(g.flange_in_world),
+        width=g.width,
+        depth=g.depth,
+        contacts_in_camera=np.array([_vec(g.contact_a_in_camera), _vec(g.contact_b_in_camera)]),
+        rank=g.scores.rank,
+        analytic=g.scores.analytic,
+        learned=g.scores.learned,
+        epsilon=g.scores.epsilon,
+        min_force_closure_friction=g.scores.min_force_closure_friction,
+        object_id=g.object_id,
+        tcp_in_base=matrix_from_pose(g.pose_in_base) if reach else None,
+        joints=np.array(g.joints.positions) if reach else None,
+        path=np.array([w.positions for w in g.path.waypoints]) if reach else None,
+    )
+
+
+def _box(lo_hi: npt.ArrayLike) -> geometry_pb2.Box3:
+    b = np.asarray(lo_hi, dtype=np.float64).reshape(2, 3)
+    return geometry_pb2.Box3(min=geometry_pb2.Vector3(x=b[0, 0], y=b[0, 1], z=b[0, 2]),
+                             max=geometry_pb2.Vector3(x=b[1, 0], y=b[1, 1], z=b[1, 2]))
 
 
 def _robot_info(robot: kinematics_pb2.RobotInfo) -> RobotInfo:
@@ -335,6 +413,101 @@ class Client:
         results = response.results  # type: ignore[attr-defined]
         dof = next((len(r.solutions[0].joints.positions) for r in results if r.solutions), 0)
         return [_ik_result(r, dof) for r in results]
+
+    # --- grasps ----------------------------------------------------------------------------
+
+    def plan_grasps(
+        self,
+        *,
+        points: npt.ArrayLike | None = None,
+        depth: npt.ArrayLike | None = None,
+        intrinsics: tuple[float, float, float, float] | None = None,
+        depth_scale: float = 0.001,
+        world_from_camera: npt.ArrayLike | None = None,
+        workspace: npt.ArrayLike | None = None,
+        gripper: str = "franka_hand",
+        ranking: str = "auto",
+        max_grasps: int = 10,
+        seed: int = 0,
+        num_samples: int = 0,
+        friction: float = 0.0,
+        approach: npt.ArrayLike | None = None,
+        max_approach_angle: float = 0.0,
+        object_id: int | None = None,
+        box: npt.ArrayLike | None = None,
+        mask: npt.ArrayLike | None = None,
+        robot: str | None = None,
+        world_from_base: npt.ArrayLike | None = None,
+        timeout: float | None = None,
+    ) -> PlanResult:
+        """Ranked grasps from a cloud (``points``: (N, 3) metres, camera frame) or a depth image
+        (``depth``: (H, W) uint16 in ``depth_scale`` metres, or float32 metres, with
+        ``intrinsics`` = (fx, fy, cx, cy)).
+
+        ``workspace`` and ``box`` are [[xmin, ymin, zmin], [xmax, ymax, zmax]] in the world frame;
+        ``approach`` (world frame) with ``max_approach_angle`` (radians) constrains the approach;
+        ``robot`` with ``world_from_base`` keeps only reachable grasps and attaches joint paths.
+        """
+        if ranking not in _RANKINGS:
+            raise ValueError(f"ranking: expected one of {sorted(_RANKINGS)}, got {ranking!r}")
+        request = grasps_pb2.PlanGraspsRequest(
+            gripper_name=gripper, ranking=_RANKINGS[ranking], max_grasps=max_grasps, seed=seed
+        )
+        if (points is None) == (depth is None):
+            raise ValueError("give exactly one of points or depth")
+        if points is not None:
+            xyz = np.ascontiguousarray(points, dtype="<f4")
+            if xyz.ndim != 2 or xyz.shape[1] != 3:
+                raise ValueError(f"points: expected shape (N, 3), got {xyz.shape}")
+            request.point_cloud.xyz = xyz.tobytes()
+        else:
+            image = np.asarray(depth)
+            if image.ndim != 2:
+                raise ValueError(f"depth: expected an (H, W) image, got shape {image.shape}")
+            if intrinsics is None:
+                raise ValueError("intrinsics: required with depth (fx, fy, cx, cy)")
+            fx, fy, cx, cy = intrinsics
+            request.depth_image.intrinsics.CopyFrom(grasps_pb2.CameraIntrinsics(
+                width=image.shape[1], height=image.shape[0], fx=fx, fy=fy, cx=cx, cy=cy))
+            if image.dtype == np.uint16:
+                request.depth_image.encoding = grasps_pb2.DEPTH_ENCODING_UINT16
+                request.depth_image.depth_scale = depth_scale
+                request.depth_image.data = np.ascontiguousarray(image, dtype="<u2").tobytes()
+            else:
+                request.depth_image.encoding = grasps_pb2.DEPTH_ENCODING_FLOAT32
+                request.depth_image.data = np.ascontiguousarray(image, dtype="<f4").tobytes()
+        if world_from_camera is not None:
+            request.world_from_camera.CopyFrom(pose_from_matrix(world_from_camera))
+        if workspace is not None:
+            request.workspace_in_world.CopyFrom(_box(workspace))
+        if object_id is not None:
+            request.object_id = object_id
+        elif box is not None:
+            request.box_in_world.CopyFrom(_box(box))
+        elif mask is not None:
+            m = np.asarray(mask)
+            request.mask.CopyFrom(grasps_pb2.ImageMask(
+                width=m.shape[1], height=m.shape[0], data=(m != 0).astype(np.uint8).tobytes()))
+        request.grasp.num_samples = num_samples
+        request.grasp.friction = friction
+        if approach is not None:
+            a = np.asarray(approach, dtype=np.float64)
+            request.grasp.approach_in_world.CopyFrom(geometry_pb2.Vector3(x=a[0], y=a[1], z=a[2]))
+            request.grasp.max_approach_angle = max_approach_angle
+        if robot is not None:
+            request.reachability.robot = robot
+            if world_from_base is not None:
+                request.reachability.world_from_base.CopyFrom(pose_from_matrix(world_from_base))
+        response = self._call("PlanGrasps", request, timeout=timeout)
+        counts = response.counts  # type: ignore[attr-defined]
+        return PlanResult(
+            grasps=[_grasp(g) for g in response.grasps],  # type: ignore[attr-defined]
+            timings_ms={t.stage: t.duration_ms for t in response.timings},  # type: ignore[attr-defined]
+            counts={f.name: getattr(counts, f.name) for f in counts.DESCRIPTOR.fields},
+            table_plane=(response.plane_a, response.plane_b, response.plane_c,  # type: ignore[attr-defined]
+                         response.plane_d),  # type: ignore[attr-defined]
+            ranking=grasps_pb2.Ranking.Name(response.ranking).removeprefix("RANKING_"),  # type: ignore[attr-defined]
+        )
 
     # --- models and policies ---------------------------------------------------------------
 

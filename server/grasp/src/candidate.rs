@@ -58,6 +58,11 @@ pub enum Rejection {
     Workspace,
 }
 
+/// Depth of the surface patch under a finger pad whose normals make the contact normal.
+const CONTACT_PATCH: f32 = 0.004;
+/// A patch point faces a pad when its normal's component along the closing axis exceeds this.
+const FACING: f32 = 0.2;
+
 /// Reusable buffers of one worker.
 #[derive(Debug, Default)]
 pub struct Scratch {
@@ -83,24 +88,58 @@ fn vec3(v: &Vector3<f32>) -> Vec3 {
     Vec3::new(v.x, v.y, v.z)
 }
 
-/// Takes the scene points near `origin` into the hand frame `world_from_hand` (rotation only;
-/// origin at `origin`) once, for several placement checks with the same frame.
+/// Takes the scene points the hand can touch into the hand frame (origin at `origin`, axes
+/// `rotation`) once, for the placement checks of every fingertip depth in `tips`: only points
+/// inside the box the hand sweeps over those depths and finger shifts are kept.
 pub fn gather(
     scene: &GraspScene,
     gripper: &Gripper,
     origin: &Point3<f32>,
     rotation: &Rotation3<f32>,
-    max_tip: f32,
+    tips: &[f32; 3],
     scratch: &mut Scratch,
 ) {
-    scene.within(origin, gripper.bounding_radius(max_tip), &mut scratch.neighbours);
+    let (tip_lo, tip_hi) = tips.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &t| (lo.min(t), hi.max(t)));
+    let x_lo = tip_lo - gripper.finger_length - gripper.palm_depth;
+    let x_hi = tip_hi;
+    let y_half = (gripper.palm_length / 2.0).max(gripper.max_width / 2.0 + gripper.finger_thickness) + gripper.max_width / 2.0;
+    let z_half = (gripper.palm_width / 2.0).max(gripper.finger_width / 2.0);
+    let centre_local = Vector3::new((x_lo + x_hi) / 2.0, 0.0, 0.0);
+    let half = Vector3::new((x_hi - x_lo) / 2.0, y_half, z_half);
+    let centre = origin + rotation * centre_local;
+    scene.within(&centre, half.norm(), &mut scratch.neighbours);
     scratch.local.clear();
     let inverse = rotation.inverse();
     for &index in &scratch.neighbours {
         if let Some(p) = scene.points.get(index as usize) {
-            scratch.local.push((inverse * (p - origin), index));
+            let l = inverse * (p - origin);
+            if l.z.abs() <= z_half && l.y.abs() <= y_half && l.x >= x_lo && l.x <= x_hi {
+                scratch.local.push((l, index));
+            }
         }
     }
+}
+
+/// Whether the table blocks the hand at every depth whatever the finger shift: the part of the
+/// palm that every shifted placement covers meets the table (less its clearance) at each tip.
+/// A cheap test that spares gathering points for placements that cannot succeed.
+pub fn table_blocks(scene: &GraspScene, gripper: &Gripper, origin: &Point3<f32>, rotation: &Rotation3<f32>, tips: &[f32; 3]) -> bool {
+    let Some(plane) = scene.table else { return false };
+    let half_space = HalfSpace::new(vec3(&plane.normal));
+    let table_pose = Pose::from_translation(vec3(&(-plane.normal * plane.d)));
+    let q = UnitQuaternion::from_rotation_matrix(rotation);
+    let hand_rotation = Rot3::from_xyzw(q.i, q.j, q.k, q.w);
+    let common = (gripper.palm_length - gripper.max_width) / 2.0;
+    if common <= 0.0 {
+        return false;
+    }
+    tips.iter().all(|&tip| {
+        let (centre, half) = gripper.boxes(tip, gripper.max_width, 0.0).palm;
+        let cuboid = Cuboid::new(Vec3::new(half.x, common, half.z));
+        let centre_in_world = origin + rotation * centre;
+        let pose = Pose::from_parts(vec3(&centre_in_world.coords), hand_rotation);
+        parry3d::query::intersection_test(&pose, &cuboid, &table_pose, &half_space).is_ok_and(|hit| hit.intersecting)
+    })
 }
 
 /// Checks the hand at `origin` with axes `rotation` (columns x = approach, y = closing, z) over
@@ -172,8 +211,38 @@ pub fn place(
             why = Rejection::Collided;
             continue;
         }
-        let (Some((a, na, object_id)), Some((b, nb, _))) = (scene.point(low.1), scene.point(high.1)) else {
+        let (Some((a, _, object_id)), Some((b, _, _))) = (scene.point(low.1), scene.point(high.1)) else {
             continue;
+        };
+        // A contact's normal is the mean over the surface patch the pad touches (points within
+        // a few millimetres of the outermost one) that faces that pad, not one noisy point's. A
+        // single view often sees only one side: an unseen side takes the mirror image of the seen
+        // one about the grasp's y–z plane (the symmetric-object assumption); two unseen sides
+        // leave the normals tangent, which no friction closes.
+        let closing_axis = rotation * Vector3::y();
+        let (mut na, mut nb) = (Vector3::zeros(), Vector3::zeros());
+        for (l, index) in &scratch.local {
+            if !closing.contains_local_point(vec3(&(l - closing_centre))) {
+                continue;
+            }
+            let Some(n) = scene.normals.get(*index as usize) else { continue };
+            let along = n.dot(&closing_axis);
+            if l.y <= low.0 + CONTACT_PATCH && along < -FACING {
+                na += n;
+            }
+            if l.y >= high.0 - CONTACT_PATCH && along > FACING {
+                nb += n;
+            }
+        }
+        let mirror = |n: &Vector3<f32>| n - closing_axis * (2.0 * n.dot(&closing_axis));
+        let (na, nb) = match (na.try_normalize(1e-6), nb.try_normalize(1e-6)) {
+            (Some(na), Some(nb)) => (na, nb),
+            (Some(na), None) => (na, mirror(&na)),
+            (None, Some(nb)) => (mirror(&nb), nb),
+            (None, None) => {
+                let (ortho_a, ortho_b) = (rotation * Vector3::z(), rotation * Vector3::z());
+                (ortho_a, ortho_b)
+            }
         };
         let midpoint = Point3::from((a.coords + b.coords) / 2.0);
         let x_of_mid = (rotation.inverse() * (midpoint - origin)).x;
@@ -244,7 +313,7 @@ pub(crate) mod tests {
         let g = Gripper::franka_hand();
         let origin = Point3::new(0.005, 0.0, 0.04);
         let mut scratch = Scratch::default();
-        gather(&scene, &g, &origin, &top_down(), 0.03, &mut scratch);
+        gather(&scene, &g, &origin, &top_down(), &params().tips, &mut scratch);
         let c = place(&scene, &g, &origin, &top_down(), &params(), Source::NormalAligned, &scratch).unwrap();
         assert!((c.width - 0.04).abs() < 1e-5, "{}", c.width);
         // Centred on the cube along x (the closing axis), below the top face.
@@ -262,12 +331,12 @@ pub(crate) mod tests {
         let g = Gripper::franka_hand();
         let mut scratch = Scratch::default();
         let beside = Point3::new(0.2, 0.0, 0.04);
-        gather(&scene, &g, &beside, &top_down(), 0.03, &mut scratch);
+        gather(&scene, &g, &beside, &top_down(), &params().tips, &mut scratch);
         assert_eq!(place(&scene, &g, &beside, &top_down(), &params(), Source::NormalAligned, &scratch), Err(Rejection::Empty));
         // Reaching 5 cm below the top face puts the fingertips under the table.
         let deep = PlacementParams { tips: [0.06, 0.055, 0.05], ..params() };
         let origin = Point3::new(0.0, 0.0, 0.04);
-        gather(&scene, &g, &origin, &top_down(), 0.06, &mut scratch);
+        gather(&scene, &g, &origin, &top_down(), &deep.tips, &mut scratch);
         assert_eq!(place(&scene, &g, &origin, &top_down(), &deep, Source::NormalAligned, &scratch), Err(Rejection::Collided));
     }
 }

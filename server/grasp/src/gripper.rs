@@ -156,15 +156,6 @@ impl Gripper {
             ),
         }
     }
-
-    /// Radius of a sphere about the grasp origin holding the whole hand for tips up to `tip`.
-    pub fn bounding_radius(&self, tip: f32) -> f32 {
-        let back = self.finger_length + self.palm_depth - tip.min(0.0);
-        let x = back.max(tip.abs());
-        let y = (self.palm_length / 2.0).max(self.max_width / 2.0 + self.finger_thickness);
-        let z = (self.palm_width / 2.0).max(self.finger_width / 2.0);
-        (x * x + y * y + z * z).sqrt()
-    }
 }
 
 /// Boxes of the hand in the grasp frame: (centre, half extents).
@@ -212,6 +203,5 @@ mod tests {
         assert!((c.y - h.y - 0.04).abs() < 1e-6);
         let (p, ph) = boxes.palm;
         assert!((p.x + ph.x - (0.01 - g.finger_length)).abs() < 1e-6);
-        assert!(g.bounding_radius(0.01) > 0.1);
     }
 }

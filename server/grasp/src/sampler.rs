@@ -130,9 +130,15 @@ pub fn sample(
         return Sampled::default();
     }
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
-    let picks: Vec<u32> = (0..params.num_samples)
-        .map(|_| rng.random_range(0..scene.len() as u32))
-        .collect();
+    let picks: Vec<u32> = match &scene.sample_from {
+        Some(pool) if pool.is_empty() => return Sampled::default(),
+        Some(pool) => (0..params.num_samples)
+            .filter_map(|_| pool.get(rng.random_range(0..pool.len())).copied())
+            .collect(),
+        None => (0..params.num_samples)
+            .map(|_| rng.random_range(0..scene.len() as u32))
+            .collect(),
+    };
     let rotations = params.rotations.max(1);
     let placement = PlacementParams {
         tips: [0.03, 0.02, 0.01],
@@ -160,7 +166,11 @@ pub fn sample(
                     let theta = std::f32::consts::PI * k as f32 / rotations as f32;
                     let y = u * theta.cos() + v * theta.sin();
                     let rotation = frame(&x, &y);
-                    candidate::gather(scene, gripper, &p, &rotation, placement.tips[0], scratch);
+                    if candidate::table_blocks(scene, gripper, &p, &rotation, &placement.tips) {
+                        out.record(Err(Rejection::Collided));
+                        continue;
+                    }
+                    candidate::gather(scene, gripper, &p, &rotation, &placement.tips, scratch);
                     let outcome = candidate::place(scene, gripper, &p, &rotation, &placement, Source::NormalAligned, scratch)
                         .and_then(|c| workspace(c, constraints));
                     out.record(outcome);
@@ -184,7 +194,11 @@ pub fn sample(
                         continue;
                     }
                     let rotation = frame(&x, &y);
-                    candidate::gather(scene, gripper, &centre, &rotation, antipodal.tips[0], scratch);
+                    if candidate::table_blocks(scene, gripper, &centre, &rotation, &antipodal.tips) {
+                        out.record(Err(Rejection::Collided));
+                        continue;
+                    }
+                    candidate::gather(scene, gripper, &centre, &rotation, &antipodal.tips, scratch);
                     let outcome = candidate::place(scene, gripper, &centre, &rotation, &antipodal, Source::Antipodal, scratch)
                         .and_then(|c| workspace(c, constraints));
                     out.record(outcome);

@@ -30,6 +30,8 @@ pub struct GraspScene {
     pub labels: Vec<u32>,
     /// The table, kept as an obstacle.
     pub table: Option<Plane>,
+    /// Indices of the points candidates are drawn from (a target object); `None`: all.
+    pub sample_from: Option<Vec<u32>>,
     tree: ImmutableKdTree<f32, 3>,
 }
 
@@ -79,6 +81,7 @@ impl GraspScene {
             normals,
             labels,
             table,
+            sample_from: None,
             tree,
         })
     }

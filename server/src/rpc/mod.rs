@@ -4,6 +4,7 @@
 
 pub mod call;
 mod convert;
+mod grasps;
 mod kinematics;
 mod status;
 
@@ -75,9 +76,11 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
 
     async fn plan_grasps(
         &self,
-        _request: Request<pb::PlanGraspsRequest>,
+        request: Request<pb::PlanGraspsRequest>,
     ) -> Result<Response<pb::PlanGraspsResponse>, Status> {
-        Err(not_built("PlanGrasps", "perception and grasp planning"))
+        grasps::plan_grasps(&self.robots, None, request.into_inner())
+            .await
+            .map(Response::new)
     }
 
     async fn step_policy(

@@ -78,7 +78,7 @@ class ImageMask(_message.Message):
     def __init__(self, width: _Optional[int] = ..., height: _Optional[int] = ..., data: _Optional[bytes] = ...) -> None: ...
 
 class GripperGeometry(_message.Message):
-    __slots__ = ("max_width", "min_width", "finger_length", "finger_width", "finger_thickness", "palm_depth", "palm_width", "flange_to_tcp")
+    __slots__ = ("max_width", "min_width", "finger_length", "finger_width", "finger_thickness", "palm_depth", "palm_width", "flange_to_tcp", "palm_length", "tcp_to_fingertip")
     MAX_WIDTH_FIELD_NUMBER: _ClassVar[int]
     MIN_WIDTH_FIELD_NUMBER: _ClassVar[int]
     FINGER_LENGTH_FIELD_NUMBER: _ClassVar[int]
@@ -87,6 +87,8 @@ class GripperGeometry(_message.Message):
     PALM_DEPTH_FIELD_NUMBER: _ClassVar[int]
     PALM_WIDTH_FIELD_NUMBER: _ClassVar[int]
     FLANGE_TO_TCP_FIELD_NUMBER: _ClassVar[int]
+    PALM_LENGTH_FIELD_NUMBER: _ClassVar[int]
+    TCP_TO_FINGERTIP_FIELD_NUMBER: _ClassVar[int]
     max_width: float
     min_width: float
     finger_length: float
@@ -95,7 +97,9 @@ class GripperGeometry(_message.Message):
     palm_depth: float
     palm_width: float
     flange_to_tcp: float
-    def __init__(self, max_width: _Optional[float] = ..., min_width: _Optional[float] = ..., finger_length: _Optional[float] = ..., finger_width: _Optional[float] = ..., finger_thickness: _Optional[float] = ..., palm_depth: _Optional[float] = ..., palm_width: _Optional[float] = ..., flange_to_tcp: _Optional[float] = ...) -> None: ...
+    palm_length: float
+    tcp_to_fingertip: float
+    def __init__(self, max_width: _Optional[float] = ..., min_width: _Optional[float] = ..., finger_length: _Optional[float] = ..., finger_width: _Optional[float] = ..., finger_thickness: _Optional[float] = ..., palm_depth: _Optional[float] = ..., palm_width: _Optional[float] = ..., flange_to_tcp: _Optional[float] = ..., palm_length: _Optional[float] = ..., tcp_to_fingertip: _Optional[float] = ...) -> None: ...
 
 class PerceptionParams(_message.Message):
     __slots__ = ("voxel_size", "outlier_neighbours", "outlier_std_ratio", "plane_distance", "cluster_tolerance", "min_cluster_points", "normal_neighbours")
@@ -246,7 +250,7 @@ class StageTiming(_message.Message):
     def __init__(self, stage: _Optional[str] = ..., duration_ms: _Optional[float] = ...) -> None: ...
 
 class PlanCounts(_message.Message):
-    __slots__ = ("input_points", "invalid_points", "workspace_points", "voxel_points", "outlier_points", "table_points", "objects", "sampled", "collided", "empty", "out_of_range", "approach_rejected", "unreachable", "suppressed", "kept")
+    __slots__ = ("input_points", "invalid_points", "workspace_points", "voxel_points", "outlier_points", "table_points", "objects", "sampled", "collided", "empty", "out_of_range", "approach_rejected", "unreachable", "suppressed", "kept", "workspace_rejected", "candidates")
     INPUT_POINTS_FIELD_NUMBER: _ClassVar[int]
     INVALID_POINTS_FIELD_NUMBER: _ClassVar[int]
     WORKSPACE_POINTS_FIELD_NUMBER: _ClassVar[int]
@@ -262,6 +266,8 @@ class PlanCounts(_message.Message):
     UNREACHABLE_FIELD_NUMBER: _ClassVar[int]
     SUPPRESSED_FIELD_NUMBER: _ClassVar[int]
     KEPT_FIELD_NUMBER: _ClassVar[int]
+    WORKSPACE_REJECTED_FIELD_NUMBER: _ClassVar[int]
+    CANDIDATES_FIELD_NUMBER: _ClassVar[int]
     input_points: int
     invalid_points: int
     workspace_points: int
@@ -277,7 +283,9 @@ class PlanCounts(_message.Message):
     unreachable: int
     suppressed: int
     kept: int
-    def __init__(self, input_points: _Optional[int] = ..., invalid_points: _Optional[int] = ..., workspace_points: _Optional[int] = ..., voxel_points: _Optional[int] = ..., outlier_points: _Optional[int] = ..., table_points: _Optional[int] = ..., objects: _Optional[int] = ..., sampled: _Optional[int] = ..., collided: _Optional[int] = ..., empty: _Optional[int] = ..., out_of_range: _Optional[int] = ..., approach_rejected: _Optional[int] = ..., unreachable: _Optional[int] = ..., suppressed: _Optional[int] = ..., kept: _Optional[int] = ...) -> None: ...
+    workspace_rejected: int
+    candidates: int
+    def __init__(self, input_points: _Optional[int] = ..., invalid_points: _Optional[int] = ..., workspace_points: _Optional[int] = ..., voxel_points: _Optional[int] = ..., outlier_points: _Optional[int] = ..., table_points: _Optional[int] = ..., objects: _Optional[int] = ..., sampled: _Optional[int] = ..., collided: _Optional[int] = ..., empty: _Optional[int] = ..., out_of_range: _Optional[int] = ..., approach_rejected: _Optional[int] = ..., unreachable: _Optional[int] = ..., suppressed: _Optional[int] = ..., kept: _Optional[int] = ..., workspace_rejected: _Optional[int] = ..., candidates: _Optional[int] = ...) -> None: ...
 
 class PlanGraspsResponse(_message.Message):
     __slots__ = ("grasps", "timings", "counts", "plane_a", "plane_b", "plane_c", "plane_d", "ranking")

@@ -1,0 +1,152 @@
+"""PlanGrasps end to end: a simulated D435 frame of a cluttered table (PyBullet), sent as a
+depth image and as a packed cloud, through a real server; constraints, targets, reachability,
+determinism, and bad input answered with the field named."""
+
+from __future__ import annotations
+
+import grpc
+import numpy as np
+import pytest
+
+from graspd import Client, GraspdError
+from graspd.sim.frames import simulate_frame
+from graspd.v1 import geometry_pb2, grasps_pb2
+
+WORKSPACE = [[-0.25, -0.25, -0.02], [0.25, 0.25, 0.3]]
+
+
+@pytest.fixture(scope="module")
+def frame():  # type: ignore[no-untyped-def]
+    return simulate_frame(seed=7, objects="700-999", clutter=5, rgb=False)
+
+
+@pytest.fixture(scope="module")
+def client(server):  # type: ignore[no-untyped-def]
+    with server.client(timeout=60) as c:
+        yield c
+
+
+def _depth_kwargs(frame) -> dict:  # type: ignore[no-untyped-def]
+    k = frame.intrinsics
+    return {"depth": frame.depth_mm, "intrinsics": (k.fx, k.fy, k.cx, k.cy),
+            "world_from_camera": frame.world_from_camera, "workspace": WORKSPACE}
+
+
+def test_depth_and_cloud_give_ranked_grasps(client: Client, frame) -> None:  # type: ignore[no-untyped-def]
+    from_depth = client.plan_grasps(**_depth_kwargs(frame))
+    from_cloud = client.plan_grasps(points=frame.deproject(),
+                                    world_from_camera=frame.world_from_camera, workspace=WORKSPACE)
+    for result in (from_depth, from_cloud):
+        assert 1 <= len(result.grasps) <= 10
+        ranks = [g.rank for g in result.grasps]
+        assert ranks == sorted(ranks, reverse=True)
+        assert result.counts["objects"] >= 3
+        assert result.counts["kept"] == len(result.grasps)
+        assert result.counts["sampled"] >= result.counts["candidates"] >= result.counts["kept"]
+        for stage in ["decode", "crop", "voxel", "outliers", "plane", "normals", "clusters",
+                      "sample", "quality", "nms"]:
+            assert stage in result.timings_ms
+        assert result.table_plane[2] > 0.99  # the table is the world's z = 0 plane, seen from above
+        for g in result.grasps:
+            assert 0.0 < g.width <= 0.08
+            r = g.pose_in_world[:3, :3]
+            np.testing.assert_allclose(r.T @ r, np.eye(3), atol=1e-5)
+            assert np.all(g.pose_in_world[:3, 3] >= np.array(WORKSPACE[0]) - 1e-6)
+            assert np.all(g.pose_in_world[:3, 3] <= np.array(WORKSPACE[1]) + 1e-6)
+            # Camera and world poses agree through the camera pose.
+            np.testing.assert_allclose(frame.world_from_camera @ g.pose_in_camera,
+                                       g.pose_in_world, atol=1e-5)
+            # The TCP sits on the approach axis, the flange 0.1034 m behind it (Franka Hand).
+            np.testing.assert_allclose(g.tcp_in_world[:3, 2], g.pose_in_world[:3, 0], atol=1e-6)
+            back = g.tcp_in_world[:3, 3] - g.flange_in_world[:3, 3]
+            assert np.isclose(np.linalg.norm(back), 0.1034, atol=1e-6)
+    # The invalid pixels of the depth form are dropped and counted.
+    assert from_depth.counts["invalid_points"] == int((frame.depth_mm == 0).sum())
+    assert from_cloud.counts["invalid_points"] == 0
+
+
+def test_same_request_same_answer(client: Client, frame) -> None:  # type: ignore[no-untyped-def]
+    a = client.plan_grasps(**_depth_kwargs(frame), seed=3)
+    b = client.plan_grasps(**_depth_kwargs(frame), seed=3)
+    assert [g.pose_in_world.tolist() for g in a.grasps] == [
+        g.pose_in_world.tolist() for g in b.grasps
+    ]
+
+
+def test_top_down_constraint_and_object_target(client: Client, frame) -> None:  # type: ignore[no-untyped-def]
+    down = client.plan_grasps(**_depth_kwargs(frame), approach=[0, 0, -1],
+                              max_approach_angle=np.radians(30))
+    assert down.grasps
+    for g in down.grasps:
+        assert g.pose_in_world[:3, 0] @ np.array([0, 0, -1]) >= np.cos(np.radians(30)) - 1e-5
+    assert down.counts["approach_rejected"] > 0
+    target = down.grasps[0].object_id
+    only = client.plan_grasps(**_depth_kwargs(frame), object_id=target)
+    assert only.grasps and all(g.object_id == target for g in only.grasps)
+
+
+def test_nan_points_are_dropped_and_counted(client: Client, frame) -> None:  # type: ignore[no-untyped-def]
+    points = frame.deproject().copy()
+    points[:10] = np.nan
+    points[10:15] = 0.0
+    result = client.plan_grasps(points=points, world_from_camera=frame.world_from_camera,
+                                workspace=WORKSPACE)
+    assert result.counts["invalid_points"] == 15
+    assert result.grasps
+
+
+def test_reachable_grasps_carry_joint_paths(client: Client, frame) -> None:  # type: ignore[no-untyped-def]
+    world_from_base = np.eye(4)
+    world_from_base[:3, 3] = [-0.45, 0.0, 0.0]
+    result = client.plan_grasps(**_depth_kwargs(frame), robot="panda",
+                                world_from_base=world_from_base, max_grasps=3)
+    assert result.grasps
+    for g in result.grasps:
+        assert g.joints is not None and g.path is not None and len(g.path) == 21
+        # The grasp configuration reaches the TCP pose it reports (the Panda's TCP is the hand's).
+        reached = client.forward_kinematics("panda", g.joints)
+        np.testing.assert_allclose(reached[:3, 3], g.tcp_in_base[:3, 3], atol=2e-4)
+        np.testing.assert_allclose(np.linalg.inv(world_from_base) @ g.tcp_in_world, g.tcp_in_base,
+                                   atol=1e-6)
+        steps = np.abs(np.diff(g.path, axis=0)).max()
+        assert steps < 0.35
+
+
+def _raw(client: Client, request: grasps_pb2.PlanGraspsRequest) -> grpc.RpcError:
+    with pytest.raises(grpc.RpcError) as err:
+        client.stub.PlanGrasps(request, timeout=30)
+    return err.value
+
+
+def test_bad_input_names_the_field(client: Client, frame) -> None:  # type: ignore[no-untyped-def]
+    err = _raw(client, grasps_pb2.PlanGraspsRequest())
+    assert err.code() == grpc.StatusCode.INVALID_ARGUMENT and err.details().startswith("input:")
+    misaligned = grasps_pb2.PointCloud(xyz=b"\0" * 13)
+    err = _raw(client, grasps_pb2.PlanGraspsRequest(point_cloud=misaligned))
+    assert err.code() == grpc.StatusCode.INVALID_ARGUMENT
+    assert err.details().startswith("point_cloud.xyz:")
+    image = grasps_pb2.DepthImage(
+        intrinsics=grasps_pb2.CameraIntrinsics(width=640, height=480, fx=385, fy=385, cx=320,
+                                               cy=240),
+        encoding=grasps_pb2.DEPTH_ENCODING_UINT16, data=b"\0" * 100)
+    err = _raw(client, grasps_pb2.PlanGraspsRequest(depth_image=image))
+    assert err.code() == grpc.StatusCode.INVALID_ARGUMENT
+    assert err.details().startswith("depth_image.data:")
+    cloud = grasps_pb2.PointCloud(xyz=np.zeros((10, 3), "<f4").tobytes())
+    err = _raw(client, grasps_pb2.PlanGraspsRequest(point_cloud=cloud, gripper_name="spoon"))
+    assert err.code() == grpc.StatusCode.INVALID_ARGUMENT and "spoon" in err.details()
+    bad_pose = geometry_pb2.Pose(translation=geometry_pb2.Vector3(),
+                                 rotation=geometry_pb2.Quaternion(w=0.5))
+    err = _raw(client, grasps_pb2.PlanGraspsRequest(point_cloud=cloud, world_from_camera=bad_pose))
+    assert err.details().startswith("world_from_camera.rotation:")
+    err = _raw(client, grasps_pb2.PlanGraspsRequest(point_cloud=cloud,
+                                                    ranking=grasps_pb2.RANKING_LEARNED))
+    assert err.code() == grpc.StatusCode.FAILED_PRECONDITION
+    with pytest.raises(GraspdError) as unknown:
+        client.plan_grasps(**_depth_kwargs(frame), robot="nope")
+    assert unknown.value.code == grpc.StatusCode.NOT_FOUND
+    assert unknown.value.details.startswith("reachability.robot:")
+    with pytest.raises(GraspdError) as missing:
+        client.plan_grasps(**_depth_kwargs(frame), object_id=999)
+    assert missing.value.code == grpc.StatusCode.INVALID_ARGUMENT
+    assert missing.value.details.startswith("object_id:")
