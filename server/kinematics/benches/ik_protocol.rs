@@ -4,7 +4,17 @@
 //! then one JSON line per row.
 //!
 //! `cargo bench -p graspd-kinematics --features peers --bench ik_protocol -- --targets 1000`
-//! (default 10,000 targets per robot; `IK_TARGETS` works too).
+//! (default 10,000 targets per robot; `IK_TARGETS` works too). `ik-geo` builds `nlopt` with
+//! cmake; with CMake 4 set `CMAKE_POLICY_VERSION_MINIMUM=3.5`. The analytic rows count a target
+//! as singular when its generating configuration's smallest Jacobian singular value is below
+//! 1e-4, and "generating configuration among the solutions" allows 1e-5 rad per joint.
+
+#![allow(
+    clippy::expect_used,
+    clippy::print_stdout,
+    clippy::indexing_slicing,
+    reason = "a bench binary: a failed setup stops the run loudly, and the report goes to stdout"
+)]
 
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 use std::time::{Duration, Instant};
@@ -19,6 +29,13 @@ use rand_chacha::ChaCha8Rng;
 
 const BUDGET: Duration = Duration::from_millis(5);
 const TOL: f64 = 1e-6;
+/// A target whose generating configuration has a Jacobian singular value below this counts as
+/// singular (its generating configuration is one of a continuum, or ill-conditioned).
+const SINGULAR_SIGMA: f64 = 1e-4;
+/// Joint-space tolerance (rad) for "the generating configuration is among the solutions": the
+/// URDF model is UR-like only to ~4e-10 (its rounded π/2 constants), which near-singular poses
+/// amplify to ~1e-6 rad in joint space.
+const GENERATING_TOL: f64 = 1e-5;
 
 struct Row {
     robot: &'static str,
@@ -73,7 +90,7 @@ fn residual(chain: &Chain, q: &[f64], target: &Isometry3<f64>) -> f64 {
 fn same_modulo_2pi(a: &[f64], b: &[f64]) -> bool {
     a.iter().zip(b).all(|(x, y)| {
         let d = (x - y).rem_euclid(TAU);
-        d.min(TAU - d) < 1e-6
+        d.min(TAU - d) < GENERATING_TOL
     })
 }
 
@@ -101,10 +118,14 @@ fn run_ours(chain: &Chain, robot: &'static str, qs: &[JointVector], mode: IkMode
             }
             let found = solutions.iter().any(|s| same_modulo_2pi(s.joints.as_slice(), q.as_slice()));
             generating += usize::from(found);
-            let singular = chain.jacobian(q).svd(false, false).singular_values.min() < 1e-6;
+            let singular = chain.jacobian(q).svd(false, false).singular_values.min() < SINGULAR_SIGMA;
             if !singular {
                 non_singular += 1;
                 generating_ns += usize::from(found);
+            }
+            if std::env::var("IK_DEBUG").is_ok() && (solutions.is_empty() || (!singular && !found)) {
+                let sv = chain.jacobian(q).svd(false, false).singular_values.min();
+                println!("debug: q {:?} min σ {sv:e} solutions {}: {:?}", q.as_slice(), solutions.len(), solutions.iter().map(|s| (s.joints.as_slice().to_vec(), s.position_error_m)).collect::<Vec<_>>());
             }
         }
     }

@@ -3,6 +3,7 @@
 
 use nalgebra::{Isometry3, Matrix6xX, Translation3, Unit, UnitQuaternion, Vector3};
 use rand::Rng;
+use smallvec::SmallVec;
 
 use crate::error::{JointError, ModelError};
 use crate::ik::analytic::UrGeometry;
@@ -111,7 +112,7 @@ pub(crate) struct LinkFrame {
 /// finite. Build it with [`Chain::joint_vector`]; whether it is within limits is a separate check
 /// ([`Chain::check_limits`]).
 #[derive(Debug, Clone, PartialEq)]
-pub struct JointVector(Vec<f64>);
+pub struct JointVector(SmallVec<[f64; 8]>);
 
 impl JointVector {
     /// The values, one per joint (radians or metres).
@@ -121,7 +122,7 @@ impl JointVector {
 
     /// The values as a vector.
     pub fn into_vec(self) -> Vec<f64> {
-        self.0
+        self.0.into_vec()
     }
 
     /// Number of values.
@@ -136,7 +137,12 @@ impl JointVector {
 
     /// Wraps values the crate produced itself (already finite, right length).
     pub(crate) fn from_trusted(values: Vec<f64>) -> Self {
-        Self(values)
+        Self(SmallVec::from_vec(values))
+    }
+
+    /// Wraps values the crate produced itself, without a heap allocation for up to 8 joints.
+    pub(crate) fn from_trusted_slice(values: &[f64]) -> Self {
+        Self(SmallVec::from_slice(values))
     }
 }
 
@@ -271,7 +277,9 @@ impl Chain {
         self.ur.is_some()
     }
 
-    pub(crate) fn ur_geometry(&self) -> Option<&UrGeometry> {
+    /// The UR-family geometry found on the chain (equivalent DH parameters, joint signs and
+    /// offsets), if it has one.
+    pub fn ur_geometry(&self) -> Option<&UrGeometry> {
         self.ur.as_ref()
     }
 
@@ -294,7 +302,7 @@ impl Chain {
                 return Err(JointError::NonFinite { index, joint: joint.name.clone(), value: *value });
             }
         }
-        Ok(JointVector(values))
+        Ok(JointVector(SmallVec::from_vec(values)))
     }
 
     /// Checks that every value of `q` is within its joint's limits.
@@ -327,7 +335,7 @@ impl Chain {
 
     /// A configuration drawn uniformly within the limits (±π for continuous joints).
     pub fn random_configuration<R: Rng + ?Sized>(&self, rng: &mut R) -> JointVector {
-        JointVector(self.random_values(rng))
+        JointVector(SmallVec::from_vec(self.random_values(rng)))
     }
 
     pub(crate) fn random_values<R: Rng + ?Sized>(&self, rng: &mut R) -> Vec<f64> {

@@ -8,6 +8,7 @@ use std::f64::consts::TAU;
 use std::time::{Duration, Instant};
 
 use nalgebra::{Isometry3, Matrix6xX};
+use smallvec::SmallVec;
 
 use crate::chain::{Chain, JointVector};
 use crate::error::JointError;
@@ -67,7 +68,8 @@ pub struct IkRequest {
     pub time_budget: Duration,
     /// Start configuration (numerical) and reference for sorting solutions; mid-limits if none.
     pub seed: Option<JointVector>,
-    /// Seed of the random restarts (same request, same answer).
+    /// Seed of the random restarts: the same request gives the same answer, unless the time
+    /// budget cuts the search short at a different restart.
     pub rng_seed: u64,
 }
 
@@ -212,9 +214,12 @@ pub trait InverseKinematicsSolver {
 /// ```
 /// use graspd_kinematics::{AnalyticSolver, Chain, DhTable, IkRequest, InverseKinematicsSolver};
 /// let chain = Chain::from_dh(&DhTable::ur5e())?;
-/// let q = chain.joint_vector(vec![0.4, -1.2, 1.1, -1.4, -1.5, 0.2])?;
+/// let q = chain.joint_vector(vec![0.4, -1.2, 2.1, -1.4, -1.5, 0.2])?;
 /// let outcome = AnalyticSolver::default().solve(&chain, &chain.fk(&q), &IkRequest::default())?;
+/// // Shoulder left/right × elbow up/down × wrist flip.
 /// assert_eq!(outcome.solutions.len(), 8);
+/// // Nearest the seed (mid-limits, here all zeros) first; every one reaches the pose.
+/// assert!(outcome.solutions.iter().all(|s| s.position_error_m < 1e-9));
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 #[derive(Debug, Clone, PartialEq)]
@@ -244,13 +249,13 @@ impl InverseKinematicsSolver for AnalyticSolver {
             None => reference.iter_mut().zip(chain.joints()).for_each(|(r, j)| *r = j.limits.mid()),
         }
         let tol = request.tolerance;
-        let mut thetas = Vec::with_capacity(8);
-        let prepared = geometry.solve_theta(base_from_target, geometry.q6_to_theta6(reference[5]), &mut thetas);
+        let mut thetas: SmallVec<[analytic::Candidate; 8]> = SmallVec::new();
+        geometry.solve_theta(base_from_target, geometry.q6_to_theta6(reference[5]), &mut thetas);
         // The closed-form FK stands in for the chain's when its disagreement is negligible
         // against the tolerance; the reported residuals then include that disagreement.
         let fast_residual = geometry.model_error < 1e-3 * tol.position_m.min(tol.orientation_rad);
         let model_error = if fast_residual { geometry.model_error } else { 0.0 };
-        let mut solutions: Vec<([f64; 6], f64, f64)> = Vec::with_capacity(thetas.len());
+        let mut solutions: SmallVec<[([f64; 6], f64, f64); 8]> = SmallVec::new();
         let mut any_in_limits = false;
         let mut best_residual = (f64::INFINITY, f64::INFINITY, None::<[f64; 6]>);
         let mut iterations = 0usize;
@@ -275,7 +280,7 @@ impl InverseKinematicsSolver for AnalyticSolver {
             };
             // 2π shifts leave the pose unchanged: the fresh candidate's residual is q's.
             let (mut dp, mut dr) = if fast_residual {
-                let (dp, dr) = geometry.candidate_residual(candidate, &prepared);
+                let (dp, dr) = geometry.candidate_residual(candidate);
                 (dp + model_error, dr + model_error)
             } else {
                 residual(&q)
@@ -293,7 +298,7 @@ impl InverseKinematicsSolver for AnalyticSolver {
             if dp.max(dr) < best_residual.0.max(best_residual.1) {
                 best_residual = (dp, dr, Some(q));
             }
-            if dp > tol.position_m || dr > tol.orientation_rad || !chain.within_limits(&q, 0.0) {
+            if dp > tol.position_m || dr > tol.orientation_rad || (polish > 0 && !chain.within_limits(&q, 0.0)) {
                 continue;
             }
             let duplicate = solutions.iter().any(|(other, _, _)| {
@@ -316,22 +321,24 @@ impl InverseKinematicsSolver for AnalyticSolver {
                 solver: SolverKind::Analytic,
                 best_position_error_m: best_residual.0,
                 best_orientation_error_rad: best_residual.1,
-                best_joints: best_residual.2.map(|q| JointVector::from_trusted(q.to_vec())),
+                best_joints: best_residual.2.map(|q| JointVector::from_trusted_slice(&q)),
                 iterations,
                 restarts: 0,
                 elapsed: start.elapsed(),
             })));
         }
         let distance = |q: &[f64; 6]| q.iter().zip(&reference).map(|(a, b)| (a - b) * (a - b)).sum::<f64>();
-        solutions.sort_by(|a, b| distance(&a.0).total_cmp(&distance(&b.0)));
+        let mut keyed: SmallVec<[(f64, usize); 8]> = solutions.iter().enumerate().map(|(i, s)| (distance(&s.0), i)).collect();
+        keyed.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
         if request.solutions == SolutionSet::Best {
-            solutions.truncate(1);
+            keyed.truncate(1);
         }
         Ok(IkOutcome {
-            solutions: solutions
-                .into_iter()
+            solutions: keyed
+                .iter()
+                .filter_map(|(_, i)| solutions.get(*i).copied())
                 .map(|(q, dp, dr)| IkSolution {
-                    joints: JointVector::from_trusted(q.to_vec()),
+                    joints: JointVector::from_trusted_slice(&q),
                     position_error_m: dp,
                     orientation_error_rad: dr,
                 })
@@ -352,13 +359,21 @@ fn nearest_variant(value: f64, reference: f64, lower: f64, upper: f64) -> Option
         return Some(value + TAU * k);
     }
     const SLACK: f64 = 1e-12;
-    let k_min = ((lower - SLACK - value) / TAU).ceil();
-    let k_max = ((upper + SLACK - value) / TAU).floor();
-    if k_min > k_max {
-        return None;
+    if value >= lower && value <= upper && (value - reference).abs() <= std::f64::consts::PI {
+        return Some(value);
     }
-    let k = ((reference - value) / TAU).round().clamp(k_min, k_max);
-    Some((value + TAU * k).clamp(lower, upper))
+    // The variant nearest the reference, then stepped by 2π into the limits if it can be.
+    let mut v = value + TAU * analytic::round_fast((reference - value) * (1.0 / TAU));
+    let mut steps = 0;
+    while v > upper + SLACK && steps < 64 {
+        v -= TAU;
+        steps += 1;
+    }
+    while v < lower - SLACK && steps < 64 {
+        v += TAU;
+        steps += 1;
+    }
+    (v >= lower - SLACK && v <= upper + SLACK).then(|| v.clamp(lower, upper))
 }
 
 /// Solves IK for `base_from_target` (the TCP's goal in the base frame) with the solver the

@@ -65,6 +65,11 @@ pub struct NumericalSolver {
     pub max_step: f64,
     /// How the damped pseudo-inverse is computed.
     pub pseudo_inverse: PseudoInverse,
+    /// Iteration at which an attempt is abandoned if its weighted squared error still exceeds
+    /// [`NumericalSolver::stall_cost`].
+    pub stall_iterations: usize,
+    /// See [`NumericalSolver::stall_iterations`].
+    pub stall_cost: f64,
 }
 
 impl Default for NumericalSolver {
@@ -72,16 +77,18 @@ impl Default for NumericalSolver {
         Self {
             max_iterations: 25,
             max_attempts: 10_000,
-            initial_damping: 1e-3,
+            initial_damping: 0.3,
             min_damping: 1e-12,
             max_damping: 1e3,
-            damping_decrease: 0.1,
-            damping_increase: 10.0,
+            damping_decrease: 0.3,
+            damping_increase: 5.0,
             position_weight: 1.0,
             orientation_weight: 0.3,
             null_space_gain: 0.0,
             max_step: 2.0,
             pseudo_inverse: PseudoInverse::default(),
+            stall_iterations: 15,
+            stall_cost: 1e-5,
         }
     }
 }
@@ -194,9 +201,14 @@ impl InverseKinematicsSolver for NumericalSolver {
             let mut use_null_space = true;
             free.fill(true);
             let mut decomposed: Option<Decomposed> = None;
-            for _ in 0..self.max_iterations {
+            for iteration in 0..self.max_iterations {
                 let pos_err = error.fixed_rows::<3>(0).norm();
                 let rot_err = error.fixed_rows::<3>(3).norm();
+                // An attempt still far off after `stall_iterations` is unlikely to converge in
+                // time: restart rather than crawl.
+                if iteration == self.stall_iterations && cost > self.stall_cost {
+                    break;
+                }
                 if cost < best_cost {
                     best_cost = cost;
                     best_pos = pos_err;

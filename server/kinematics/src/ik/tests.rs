@@ -107,7 +107,7 @@ fn analytic_and_numerical_agree() {
         for s in &analytic.solutions {
             let nudged: Vec<f64> = s.joints.as_slice().iter().map(|v| v + 0.01).collect();
             let seed = chain.joint_vector(nudged).unwrap();
-            let request = IkRequest { mode: IkMode::Numerical, seed: Some(seed), ..IkRequest::default() };
+            let request = IkRequest { mode: IkMode::Numerical, seed: Some(seed), time_budget: std::time::Duration::from_secs(1), ..IkRequest::default() };
             let numerical = solve(&chain, &target, &request).unwrap();
             let found = numerical.solutions[0].joints.as_slice();
             assert!(
@@ -151,7 +151,7 @@ fn numerical_is_deterministic() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let q = panda.random_configuration(&mut rng);
     let target = panda.fk(&q);
-    let request = IkRequest { mode: IkMode::Numerical, rng_seed: 42, ..IkRequest::default() };
+    let request = IkRequest { mode: IkMode::Numerical, rng_seed: 42, time_budget: std::time::Duration::from_secs(1), ..IkRequest::default() };
     let a = solve(panda, &target, &request).unwrap();
     let b = solve(panda, &target, &request).unwrap();
     assert_eq!(a.solutions, b.solutions);

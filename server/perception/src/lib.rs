@@ -1,0 +1,55 @@
+//! Perception for graspd: a raw depth frame or point cloud in, a [`Scene`] out.
+//!
+//! The flow: decode ([`decode_point_cloud`], [`deproject_depth`]) into a [`CameraCloud`], then
+//! [`perceive`]: transform to the world frame → crop to the workspace → voxel downsample →
+//! table plane (seeded RANSAC) → statistical outliers off the table → normals (kNN PCA, facing
+//! the camera) → Euclidean clusters. Each stage is also a public function over plain point slices, and the
+//! [`Scene`] carries kd-trees for the collision checker's box and radius queries.
+//!
+//! Conventions: metres, radians, right-handed; the camera frame is the optical frame (x right,
+//! y down, z forward). This crate knows nothing of gRPC: the rpc layer converts protobuf into
+//! these types and maps [`PerceptionError`] (which names the offending field) to a status.
+//!
+//! ```
+//! use graspd_perception::{deproject_depth, perceive, DepthEncoding, PerceptionParams};
+//! use graspd_perception::synthetic::SyntheticScene;
+//!
+//! let synthetic = SyntheticScene::tabletop(160, 120, 96.0);
+//! let bytes = synthetic.render().uint16_millimetres();
+//! let image = synthetic.depth_image(&bytes, DepthEncoding::Uint16 { depth_scale: 0.001 });
+//! let cloud = deproject_depth(&image)?;
+//! let params = PerceptionParams { voxel_size: 0.008, min_cluster_points: 5, ..PerceptionParams::default() };
+//! let scene = perceive(cloud, &synthetic.world_from_camera, None, &params)?;
+//! let table = scene.table().expect("the table is in view");
+//! assert!(table.normal.z > 0.99);
+//! assert!(!scene.clusters().is_empty());
+//! # Ok::<(), graspd_perception::PerceptionError>(())
+//! ```
+
+mod cloud;
+mod error;
+mod geometry;
+mod normals;
+mod outliers;
+mod pipeline;
+mod plane;
+mod segment;
+mod spatial;
+pub mod synthetic;
+mod voxel;
+
+pub use cloud::{
+    CameraCloud, CameraIntrinsics, DEFAULT_DEPTH_SCALE, DepthEncoding, DepthImage,
+    MAX_INPUT_POINTS, PixelMap, decode_point_cloud, deproject_depth,
+};
+pub use error::PerceptionError;
+pub use geometry::{Aabb, Plane};
+pub use normals::{Normals, estimate_normals};
+pub use outliers::statistical_inliers;
+pub use pipeline::{
+    ImageMask, PerceptionCounts, PerceptionParams, Scene, Selection, Target, perceive,
+};
+pub use plane::{PlaneFit, RansacParams, fit_plane};
+pub use segment::{Cluster, Clustering, euclidean_clusters};
+pub use spatial::{Neighbour, Neighbourhoods, PointIndex};
+pub use voxel::{NO_VOXEL, VoxelCloud, voxel_downsample};

@@ -1,0 +1,303 @@
+//! Synthetic depth frames for tests and benchmarks: a pinhole camera over a table (the world
+//! plane z = 0) with boxes, cylinders and spheres on it, ray cast per pixel, with the D435-like
+//! noise σ(z) = 0.001·z² m and 1 mm quantisation.
+
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::cloud::{CameraIntrinsics, DepthEncoding, DepthImage};
+
+/// A solid standing in the scene, world frame, metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Primitive {
+    /// An axis-aligned box.
+    Box {
+        /// Smallest corner.
+        min: Point3<f64>,
+        /// Largest corner.
+        max: Point3<f64>,
+    },
+    /// A cylinder with a vertical (world z) axis.
+    Cylinder {
+        /// Centre of its bottom face.
+        base: Point3<f64>,
+        /// Radius.
+        radius: f64,
+        /// Height along +z.
+        height: f64,
+    },
+    /// A sphere.
+    Sphere {
+        /// Centre.
+        centre: Point3<f64>,
+        /// Radius.
+        radius: f64,
+    },
+}
+
+/// What a pixel of a synthetic frame sees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Hit {
+    /// Nothing within range.
+    None,
+    /// The table.
+    Table,
+    /// The primitive with this index.
+    Object(usize),
+}
+
+/// A camera over a table with objects.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SyntheticScene {
+    /// The camera's intrinsics.
+    pub intrinsics: CameraIntrinsics,
+    /// The camera's optical frame (x right, y down, z forward) in the world.
+    pub world_from_camera: Isometry3<f64>,
+    /// Objects on the table.
+    pub primitives: Vec<Primitive>,
+    /// Depth beyond which a pixel has no depth, metres.
+    pub max_range: f64,
+    /// Whether to add σ(z) = 0.001·z² noise.
+    pub noise: bool,
+    /// Noise seed.
+    pub seed: u64,
+}
+
+/// A rendered frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SyntheticFrame {
+    /// Depth per pixel, metres along the optical axis, row-major (0: none).
+    pub depth_m: Vec<f32>,
+    /// What each pixel sees.
+    pub hits: Vec<Hit>,
+}
+
+impl SyntheticFrame {
+    /// The depth as little-endian uint16 millimetres (quantised), for [`DepthEncoding::Uint16`]
+    /// with `depth_scale` 0.001.
+    #[must_use]
+    pub fn uint16_millimetres(&self) -> Vec<u8> {
+        self.depth_m
+            .iter()
+            .flat_map(|&z| ((z * 1000.0).round().clamp(0.0, 65535.0) as u16).to_le_bytes())
+            .collect()
+    }
+
+    /// The depth as little-endian float32 metres.
+    #[must_use]
+    pub fn float32_metres(&self) -> Vec<u8> {
+        self.depth_m.iter().flat_map(|z| z.to_le_bytes()).collect()
+    }
+}
+
+/// The optical frame of a camera at `eye` looking at `target`, image "up" toward world +z.
+#[must_use]
+pub fn look_at(eye: &Point3<f64>, target: &Point3<f64>) -> Isometry3<f64> {
+    let z = (target - eye).normalize();
+    let x = z.cross(&Vector3::z()).try_normalize(1e-9).unwrap_or(Vector3::x());
+    let y = z.cross(&x);
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    Isometry3::from_parts(
+        Translation3::from(eye.coords),
+        UnitQuaternion::from_rotation_matrix(&rotation),
+    )
+}
+
+impl SyntheticScene {
+    /// The benchmark frame: a 640×480 D435 (fx = fy = 385, cx = 320, cy = 240) 0.6 m above the
+    /// table, tilted 55° down, looking at three boxes, two cylinders and a ball; every pixel
+    /// sees the table or an object (≈ 307k valid points).
+    #[must_use]
+    pub fn d435_tabletop() -> Self {
+        Self::tabletop(640, 480, 385.0)
+    }
+
+    /// The same scene at another resolution (focal length in pixels scales with it).
+    #[must_use]
+    pub fn tabletop(width: u32, height: u32, focal: f64) -> Self {
+        let tilt = 55f64.to_radians();
+        let height_m = 0.6;
+        let eye = Point3::new(0.0, -height_m / tilt.tan(), height_m);
+        let world_from_camera = look_at(&eye, &Point3::origin());
+        let b = |min: [f64; 3], max: [f64; 3]| Primitive::Box {
+            min: Point3::from(min),
+            max: Point3::from(max),
+        };
+        let primitives = vec![
+            b([-0.12, -0.05, 0.0], [-0.06, 0.03, 0.10]),
+            b([0.0, -0.03, 0.0], [0.05, 0.02, 0.04]),
+            b([0.08, 0.06, 0.0], [0.16, 0.11, 0.025]),
+            Primitive::Cylinder {
+                base: Point3::new(-0.02, 0.10, 0.0),
+                radius: 0.035,
+                height: 0.12,
+            },
+            Primitive::Cylinder {
+                base: Point3::new(0.12, -0.06, 0.0),
+                radius: 0.02,
+                height: 0.07,
+            },
+            Primitive::Sphere {
+                centre: Point3::new(-0.15, 0.12, 0.03),
+                radius: 0.03,
+            },
+        ];
+        Self {
+            intrinsics: CameraIntrinsics {
+                width,
+                height,
+                fx: focal,
+                fy: focal,
+                cx: f64::from(width) / 2.0,
+                cy: f64::from(height) / 2.0,
+            },
+            world_from_camera,
+            primitives,
+            max_range: 3.0,
+            noise: true,
+            seed: 1,
+        }
+    }
+
+    /// Ray casts every pixel.
+    #[must_use]
+    pub fn render(&self) -> SyntheticFrame {
+        let k = &self.intrinsics;
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        let origin = Point3::from(self.world_from_camera.translation.vector);
+        let rotation = self.world_from_camera.rotation;
+        let n = k.pixel_count();
+        let mut depth_m = Vec::with_capacity(n);
+        let mut hits = Vec::with_capacity(n);
+        for v in 0..k.height {
+            for u in 0..k.width {
+                let ray_in_camera =
+                    Vector3::new((f64::from(u) - k.cx) / k.fx, (f64::from(v) - k.cy) / k.fy, 1.0);
+                let dir = rotation * ray_in_camera;
+                let (t, hit) = self.cast(&origin, &dir);
+                if hit == Hit::None || t > self.max_range {
+                    depth_m.push(0.0);
+                    hits.push(Hit::None);
+                    continue;
+                }
+                let mut z = t;
+                if self.noise {
+                    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+                    let u2: f64 = rng.random_range(0.0..1.0);
+                    let g = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+                    z += 0.001 * t * t * g;
+                }
+                depth_m.push(z as f32);
+                hits.push(hit);
+            }
+        }
+        SyntheticFrame { depth_m, hits }
+    }
+
+    /// A depth image over `data` (bytes from [`SyntheticFrame`]).
+    #[must_use]
+    pub fn depth_image<'a>(&self, data: &'a [u8], encoding: DepthEncoding) -> DepthImage<'a> {
+        DepthImage {
+            intrinsics: self.intrinsics,
+            encoding,
+            data,
+            rgb: &[],
+        }
+    }
+
+    /// Nearest hit along `origin + t·dir` (`t` is the optical-axis depth for rays whose camera z
+    /// component is 1).
+    fn cast(&self, origin: &Point3<f64>, dir: &Vector3<f64>) -> (f64, Hit) {
+        let mut best = (f64::INFINITY, Hit::None);
+        if dir.z < 0.0 {
+            best = (-origin.z / dir.z, Hit::Table);
+        }
+        for (i, p) in self.primitives.iter().enumerate() {
+            if let Some(t) = intersect(p, origin, dir)
+                && t < best.0
+            {
+                best = (t, Hit::Object(i));
+            }
+        }
+        best
+    }
+}
+
+fn intersect(p: &Primitive, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
+    const EPS: f64 = 1e-9;
+    match p {
+        Primitive::Box { min, max } => {
+            let mut t0 = 0.0f64;
+            let mut t1 = f64::INFINITY;
+            for a in 0..3 {
+                let (oa, da, lo, hi) = (o[a], d[a], min[a], max[a]);
+                if da.abs() < EPS {
+                    if oa < lo || oa > hi {
+                        return None;
+                    }
+                } else {
+                    let (mut ta, mut tb) = ((lo - oa) / da, (hi - oa) / da);
+                    if ta > tb {
+                        std::mem::swap(&mut ta, &mut tb);
+                    }
+                    t0 = t0.max(ta);
+                    t1 = t1.min(tb);
+                    if t0 > t1 {
+                        return None;
+                    }
+                }
+            }
+            (t0 > EPS).then_some(t0)
+        }
+        Primitive::Sphere { centre, radius } => {
+            let oc = o - centre;
+            let a = d.norm_squared();
+            let b = oc.dot(d);
+            let c = oc.norm_squared() - radius * radius;
+            let disc = b * b - a * c;
+            if disc < 0.0 {
+                return None;
+            }
+            let t = (-b - disc.sqrt()) / a;
+            (t > EPS).then_some(t)
+        }
+        Primitive::Cylinder {
+            base,
+            radius,
+            height,
+        } => {
+            let top = base.z + height;
+            let mut best: Option<f64> = None;
+            let mut take = |t: f64| {
+                if t > EPS && best.is_none_or(|b| t < b) {
+                    best = Some(t);
+                }
+            };
+            // Side.
+            let (ox, oy) = (o.x - base.x, o.y - base.y);
+            let a = d.x * d.x + d.y * d.y;
+            if a > EPS {
+                let b = ox * d.x + oy * d.y;
+                let c = ox * ox + oy * oy - radius * radius;
+                let disc = b * b - a * c;
+                if disc >= 0.0 {
+                    let t = (-b - disc.sqrt()) / a;
+                    let z = o.z + t * d.z;
+                    if z >= base.z && z <= top {
+                        take(t);
+                    }
+                }
+            }
+            // Top cap.
+            if d.z.abs() > EPS {
+                let t = (top - o.z) / d.z;
+                let (x, y) = (o.x + t * d.x - base.x, o.y + t * d.y - base.y);
+                if x * x + y * y <= radius * radius {
+                    take(t);
+                }
+            }
+            best
+        }
+    }
+}
