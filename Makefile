@@ -13,14 +13,14 @@ export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export GRASPD_BIN ?= $(CURDIR)/target/debug/graspd
 CARGO ?= cargo
 
-.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik clean
+.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik bench-plan clean
 
 help:
 	@echo "make demo     start a server, query it, stop it"
 	@echo "make test     every test: cargo tests, clippy, ruff, hadolint, pytest end to end"
 	@echo "make build    debug build of the server (release: make release)"
 	@echo "make proto    regenerate the Python stubs from proto/"
-	@echo "make bench    benchmarks (bench-ik: the IK protocol)"
+	@echo "make bench    benchmarks (bench-ik: IK protocol, bench-plan: PlanGrasps latency)"
 
 $(STAMP): client-py/requirements.txt client-py/pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -63,10 +63,14 @@ fmt: $(STAMP)
 	$(CARGO) fmt --all
 	$(VENV)/bin/ruff check --fix client-py tests
 
-bench: bench-ik
+bench: bench-ik bench-plan
 
+# The IK protocol with its peers in the same run (ik-geo builds nlopt with the venv's cmake).
 bench-ik: $(STAMP)
-	$(CARGO) bench -p graspd-kinematics --bench ik_protocol
+	CMAKE_POLICY_VERSION_MINIMUM=3.5 $(CARGO) bench -p graspd-kinematics --features peers --bench ik_protocol
+
+bench-plan: release
+	$(PY) -m graspd.bench_plan
 
 clean:
 	$(CARGO) clean

@@ -134,10 +134,16 @@ impl Config {
             problem: problem.to_owned(),
         };
         if self.max_message_bytes < 4 * 1024 * 1024 {
-            return Err(invalid("max_message_bytes", "must be at least 4 MiB (4194304)"));
+            return Err(invalid(
+                "max_message_bytes",
+                "must be at least 4 MiB (4194304)",
+            ));
         }
         if self.max_message_bytes > u32::MAX as usize {
-            return Err(invalid("max_message_bytes", "must fit in 32 bits (gRPC frame length)"));
+            return Err(invalid(
+                "max_message_bytes",
+                "must fit in 32 bits (gRPC frame length)",
+            ));
         }
         if self.concurrency_limit == 0 {
             return Err(invalid("concurrency_limit", "must be at least 1"));
@@ -204,6 +210,12 @@ mod tests {
             request_timeout_secs: f64::NAN,
             ..Config::default()
         };
-        assert!(config.validate().unwrap_err().to_string().contains("request_timeout_secs"));
+        assert!(
+            config
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("request_timeout_secs")
+        );
     }
 }

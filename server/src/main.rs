@@ -10,7 +10,11 @@ use clap::{Args, Parser, Subcommand};
 use graspd::config::{Config, DeviceChoice, LogFormat};
 
 #[derive(Debug, Parser)]
-#[command(name = "graspd", about = "Grasp-planning service for robot cells", disable_version_flag = true)]
+#[command(
+    name = "graspd",
+    about = "Grasp-planning service for robot cells",
+    disable_version_flag = true
+)]
 struct Cli {
     /// Print the version, the libtorch version and whether CUDA is available.
     #[arg(short = 'V', long = "version")]
@@ -93,10 +97,9 @@ impl ServeArgs {
         if let Some(metrics) = self.metrics_listen {
             config.metrics_listen = match metrics.as_str() {
                 "off" | "" => None,
-                addr => Some(
-                    addr.parse()
-                        .with_context(|| format!("--metrics-listen: `{addr}` is not an address or `off`"))?,
-                ),
+                addr => Some(addr.parse().with_context(|| {
+                    format!("--metrics-listen: `{addr}` is not an address or `off`")
+                })?),
             };
         }
         macro_rules! set {
@@ -121,7 +124,9 @@ impl ServeArgs {
 fn init_logging(config: &Config) -> anyhow::Result<()> {
     let filter = tracing_subscriber::EnvFilter::try_new(&config.log_level)
         .with_context(|| format!("log_level: `{}` is not a valid filter", config.log_level))?;
-    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
     let installed = match config.log_format {
         LogFormat::Text => builder.try_init(),
         LogFormat::Json => builder.json().flatten_event(true).try_init(),
@@ -134,7 +139,11 @@ fn version_text() -> String {
         "graspd {} (libtorch {}, CUDA available: {})",
         env!("CARGO_PKG_VERSION"),
         graspd::learned::LIBTORCH_VERSION,
-        if graspd::learned::cuda_available() { "yes" } else { "no" }
+        if graspd::learned::cuda_available() {
+            "yes"
+        } else {
+            "no"
+        }
     )
 }
 
@@ -155,7 +164,8 @@ async fn health(args: HealthArgs) -> anyhow::Result<bool> {
         })
         .await
         .with_context(|| format!("health check of `{}` at {}", args.service, args.address))?;
-    let status = ServingStatus::try_from(response.into_inner().status).unwrap_or(ServingStatus::Unknown);
+    let status =
+        ServingStatus::try_from(response.into_inner().status).unwrap_or(ServingStatus::Unknown);
     writeln_stdout(status.as_str_name())?;
     Ok(status == ServingStatus::Serving)
 }
@@ -186,7 +196,10 @@ fn main() -> anyhow::Result<std::process::ExitCode> {
         Some(Command::Serve(args)) => {
             let config = args.into_config()?;
             init_logging(&config)?;
-            runtime.block_on(graspd::server::serve(config, graspd::server::termination_signal()))?;
+            runtime.block_on(graspd::server::serve(
+                config,
+                graspd::server::termination_signal(),
+            ))?;
             Ok(std::process::ExitCode::SUCCESS)
         }
         Some(Command::Health(args)) => {

@@ -119,7 +119,10 @@ pub fn grasp_from_tcp(gripper: &Gripper, depth: f32) -> Isometry3<f64> {
 }
 
 /// Runs the pipeline.
-pub fn plan(request: PlanRequest<'_>, scorer: Option<&dyn Scorer>) -> Result<PlanOut, PlanningError> {
+pub fn plan(
+    request: PlanRequest<'_>,
+    scorer: Option<&dyn Scorer>,
+) -> Result<PlanOut, PlanningError> {
     let PlanRequest {
         cloud,
         world_from_camera,
@@ -132,7 +135,8 @@ pub fn plan(request: PlanRequest<'_>, scorer: Option<&dyn Scorer>) -> Result<Pla
     } = request;
     gripper.validate().map_err(graspd_grasp::PlanError::from)?;
     let mut timings = vec![("decode", cloud.decode_time)];
-    let scene = graspd_perception::perceive(cloud, &world_from_camera, workspace.as_ref(), &perception)?;
+    let scene =
+        graspd_perception::perceive(cloud, &world_from_camera, workspace.as_ref(), &perception)?;
     timings.extend_from_slice(scene.timings());
     // Candidates come from the target's points, or from every point of a clustered object.
     let sample_from = match &target {
@@ -143,7 +147,11 @@ pub fn plan(request: PlanRequest<'_>, scorer: Option<&dyn Scorer>) -> Result<Pla
     };
 
     let start = Instant::now();
-    let labels = scene.labels().iter().map(|l| l.unwrap_or(u32::MAX)).collect();
+    let labels = scene
+        .labels()
+        .iter()
+        .map(|l| l.unwrap_or(u32::MAX))
+        .collect();
     let normals = scene.normals().iter().map(|n| n.into_inner()).collect();
     let table = scene.table().map(|p| graspd_grasp::Plane {
         normal: p.normal.into_inner(),
@@ -159,7 +167,13 @@ pub fn plan(request: PlanRequest<'_>, scorer: Option<&dyn Scorer>) -> Result<Pla
         // Ask for more: some will be out of the arm's reach.
         plan.max_grasps = wanted.saturating_mul(3);
     }
-    let planning = graspd_grasp::plan(&grasp_scene, &gripper, &plan, &scene.camera_in_world(), scorer)?;
+    let planning = graspd_grasp::plan(
+        &grasp_scene,
+        &gripper,
+        &plan,
+        &scene.camera_in_world(),
+        scorer,
+    )?;
     timings.extend(planning.stages.iter().copied());
 
     let start = Instant::now();
@@ -171,7 +185,8 @@ pub fn plan(request: PlanRequest<'_>, scorer: Option<&dyn Scorer>) -> Result<Pla
         }
         let world_from_grasp: Isometry3<f64> = grasp.candidate.world_from_grasp.cast();
         let world_from_tcp = world_from_grasp * grasp_from_tcp(&gripper, grasp.candidate.depth);
-        let world_from_flange = world_from_tcp * Translation3::new(0.0, 0.0, -f64::from(gripper.flange_to_tcp));
+        let world_from_flange =
+            world_from_tcp * Translation3::new(0.0, 0.0, -f64::from(gripper.flange_to_tcp));
         let reach_out = match &reach {
             None => None,
             Some(reach) => match reach_path(reach, &gripper, &world_from_tcp) {
@@ -196,7 +211,7 @@ pub fn plan(request: PlanRequest<'_>, scorer: Option<&dyn Scorer>) -> Result<Pla
     Ok(PlanOut {
         grasps,
         timings,
-        perception: scene.counts().clone(),
+        perception: *scene.counts(),
         counts: planning.counts,
         unreachable,
         table: scene.table().copied(),
@@ -208,18 +223,29 @@ pub fn plan(request: PlanRequest<'_>, scorer: Option<&dyn Scorer>) -> Result<Pla
 const MAX_JOINT_STEP: f64 = 0.35;
 
 /// IK along pre-grasp → grasp → lift with continuity; `None` when any waypoint fails.
-fn reach_path(reach: &Reach, gripper: &Gripper, world_from_tcp: &Isometry3<f64>) -> Option<ReachOut> {
+fn reach_path(
+    reach: &Reach,
+    gripper: &Gripper,
+    world_from_tcp: &Isometry3<f64>,
+) -> Option<ReachOut> {
     let chain: Chain = reach
         .robot
         .chain
         .clone()
-        .with_tip_from_tcp(Isometry3::translation(0.0, 0.0, f64::from(gripper.flange_to_tcp)))
+        .with_tip_from_tcp(Isometry3::translation(
+            0.0,
+            0.0,
+            f64::from(gripper.flange_to_tcp),
+        ))
         .ok()?;
     let base_from_world = reach.world_from_base.inverse();
     let base_from_tcp = base_from_world * world_from_tcp;
     let approach_in_base = base_from_tcp.rotation * Vector3::z();
     let up_in_base = base_from_world.rotation * Vector3::z();
-    let pre = translated(&base_from_tcp, &(-approach_in_base * reach.pregrasp_distance));
+    let pre = translated(
+        &base_from_tcp,
+        &(-approach_in_base * reach.pregrasp_distance),
+    );
     let lift = translated(&base_from_tcp, &(up_in_base * reach.lift_distance));
     let n = reach.waypoints_per_segment.max(1);
     let mut targets = Vec::with_capacity(2 * n + 1);
@@ -244,7 +270,11 @@ fn reach_path(reach: &Reach, gripper: &Gripper, world_from_tcp: &Isometry3<f64>)
             seed: path.last().cloned(),
             rng_seed: 0,
         };
-        let solution = graspd_kinematics::solve(&chain, target, &request).ok()?.solutions.into_iter().next()?;
+        let solution = graspd_kinematics::solve(&chain, target, &request)
+            .ok()?
+            .solutions
+            .into_iter()
+            .next()?;
         if let Some(previous) = path.last() {
             let step = previous
                 .as_slice()
@@ -266,7 +296,10 @@ fn reach_path(reach: &Reach, gripper: &Gripper, world_from_tcp: &Isometry3<f64>)
 }
 
 fn translated(pose: &Isometry3<f64>, by: &Vector3<f64>) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::from(pose.translation.vector + by), pose.rotation)
+    Isometry3::from_parts(
+        Translation3::from(pose.translation.vector + by),
+        pose.rotation,
+    )
 }
 
 fn interpolate(a: &Isometry3<f64>, b: &Isometry3<f64>, t: f64) -> Isometry3<f64> {

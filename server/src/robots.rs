@@ -74,7 +74,12 @@ impl RobotRegistry {
     }
 
     /// Adds (or, with `replace`, overwrites) a registered robot.
-    pub fn register(&self, name: &str, chain: Chain, replace: bool) -> Result<Arc<Robot>, RegistryError> {
+    pub fn register(
+        &self,
+        name: &str,
+        chain: Chain,
+        replace: bool,
+    ) -> Result<Arc<Robot>, RegistryError> {
         let valid = (1..=64).contains(&name.len())
             && name
                 .chars()
@@ -87,7 +92,9 @@ impl RobotRegistry {
             .write()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
         match robots.get(name) {
-            Some(existing) if existing.builtin => return Err(RegistryError::Builtin(name.to_owned())),
+            Some(existing) if existing.builtin => {
+                return Err(RegistryError::Builtin(name.to_owned()));
+            }
             Some(_) if !replace => return Err(RegistryError::Exists(name.to_owned())),
             _ => {}
         }
@@ -134,7 +141,9 @@ mod tests {
         let chain = Chain::from_dh(&DhTable::ur5e()).unwrap();
         assert!(registry.register("my-arm", chain.clone(), false).is_ok());
         assert_eq!(
-            registry.register("my-arm", chain.clone(), false).unwrap_err(),
+            registry
+                .register("my-arm", chain.clone(), false)
+                .unwrap_err(),
             RegistryError::Exists("my-arm".into())
         );
         assert!(registry.register("my-arm", chain.clone(), true).is_ok());
@@ -146,7 +155,10 @@ mod tests {
             registry.register("bad name", chain.clone(), false),
             Err(RegistryError::BadName(_))
         ));
-        assert!(matches!(registry.register("", chain, false), Err(RegistryError::BadName(_))));
+        assert!(matches!(
+            registry.register("", chain, false),
+            Err(RegistryError::BadName(_))
+        ));
         assert!(!registry.get("my-arm").unwrap().builtin);
     }
 }

@@ -39,7 +39,10 @@ pub fn install_metrics(addr: SocketAddr) -> anyhow::Result<()> {
 }
 
 /// Runs the server until `shutdown` resolves, then drains for at most the grace period.
-pub async fn serve(config: Config, shutdown: impl Future<Output = ()> + Send + 'static) -> anyhow::Result<()> {
+pub async fn serve(
+    config: Config,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> anyhow::Result<()> {
     config.validate()?;
     let device = learned::resolve_device(config.device)?;
     let models = ModelRegistry::load_dir(&config.models_dir, device)?;
@@ -84,8 +87,13 @@ pub async fn serve(config: Config, shutdown: impl Future<Output = ()> + Send + '
     let grace = config.shutdown_grace();
     let on_signal = async move {
         shutdown.await;
-        tracing::info!(grace_secs = grace.as_secs_f64(), "shutting down: draining in-flight calls");
-        health.set_not_serving::<GraspPlannerServer<Planner>>().await;
+        tracing::info!(
+            grace_secs = grace.as_secs_f64(),
+            "shutting down: draining in-flight calls"
+        );
+        health
+            .set_not_serving::<GraspPlannerServer<Planner>>()
+            .await;
         // Ignore the error: nobody waits on the grace timer once the server has stopped.
         let _ = drain_tx.send(true);
     };

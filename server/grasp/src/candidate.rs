@@ -99,10 +99,16 @@ pub fn gather(
     tips: &[f32; 3],
     scratch: &mut Scratch,
 ) {
-    let (tip_lo, tip_hi) = tips.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &t| (lo.min(t), hi.max(t)));
+    let (tip_lo, tip_hi) = tips
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &t| {
+            (lo.min(t), hi.max(t))
+        });
     let x_lo = tip_lo - gripper.finger_length - gripper.palm_depth;
     let x_hi = tip_hi;
-    let y_half = (gripper.palm_length / 2.0).max(gripper.max_width / 2.0 + gripper.finger_thickness) + gripper.max_width / 2.0;
+    let y_half = (gripper.palm_length / 2.0)
+        .max(gripper.max_width / 2.0 + gripper.finger_thickness)
+        + gripper.max_width / 2.0;
     let z_half = (gripper.palm_width / 2.0).max(gripper.finger_width / 2.0);
     let centre_local = Vector3::new((x_lo + x_hi) / 2.0, 0.0, 0.0);
     let half = Vector3::new((x_hi - x_lo) / 2.0, y_half, z_half);
@@ -123,8 +129,16 @@ pub fn gather(
 /// Whether the table blocks the hand at every depth whatever the finger shift: the part of the
 /// palm that every shifted placement covers meets the table (less its clearance) at each tip.
 /// A cheap test that spares gathering points for placements that cannot succeed.
-pub fn table_blocks(scene: &GraspScene, gripper: &Gripper, origin: &Point3<f32>, rotation: &Rotation3<f32>, tips: &[f32; 3]) -> bool {
-    let Some(plane) = scene.table else { return false };
+pub fn table_blocks(
+    scene: &GraspScene,
+    gripper: &Gripper,
+    origin: &Point3<f32>,
+    rotation: &Rotation3<f32>,
+    tips: &[f32; 3],
+) -> bool {
+    let Some(plane) = scene.table else {
+        return false;
+    };
     let half_space = HalfSpace::new(vec3(&plane.normal));
     let table_pose = Pose::from_translation(vec3(&(-plane.normal * plane.d)));
     let q = UnitQuaternion::from_rotation_matrix(rotation);
@@ -138,7 +152,8 @@ pub fn table_blocks(scene: &GraspScene, gripper: &Gripper, origin: &Point3<f32>,
         let cuboid = Cuboid::new(Vec3::new(half.x, common, half.z));
         let centre_in_world = origin + rotation * centre;
         let pose = Pose::from_parts(vec3(&centre_in_world.coords), hand_rotation);
-        parry3d::query::intersection_test(&pose, &cuboid, &table_pose, &half_space).is_ok_and(|hit| hit.intersecting)
+        parry3d::query::intersection_test(&pose, &cuboid, &table_pose, &half_space)
+            .is_ok_and(|hit| hit.intersecting)
     })
 }
 
@@ -211,7 +226,8 @@ pub fn place(
             why = Rejection::Collided;
             continue;
         }
-        let (Some((a, _, object_id)), Some((b, _, _))) = (scene.point(low.1), scene.point(high.1)) else {
+        let (Some((a, _, object_id)), Some((b, _, _))) = (scene.point(low.1), scene.point(high.1))
+        else {
             continue;
         };
         // A contact's normal is the mean over the surface patch the pad touches (points within
@@ -225,7 +241,9 @@ pub fn place(
             if !closing.contains_local_point(vec3(&(l - closing_centre))) {
                 continue;
             }
-            let Some(n) = scene.normals.get(*index as usize) else { continue };
+            let Some(n) = scene.normals.get(*index as usize) else {
+                continue;
+            };
             let along = n.dot(&closing_axis);
             if l.y <= low.0 + CONTACT_PATCH && along < -FACING {
                 na += n;
@@ -285,14 +303,25 @@ pub(crate) mod tests {
                 }
                 for (sign, axis) in [(1.0, 0), (-1.0, 0), (1.0, 1), (-1.0, 1)] {
                     let h = 0.02 + v;
-                    let p = if axis == 0 { Point3::new(0.02 * sign, u, h) } else { Point3::new(u, 0.02 * sign, h) };
+                    let p = if axis == 0 {
+                        Point3::new(0.02 * sign, u, h)
+                    } else {
+                        Point3::new(u, 0.02 * sign, h)
+                    };
                     points.push(p);
-                    normals.push(if axis == 0 { Vector3::x() * sign } else { Vector3::y() * sign });
+                    normals.push(if axis == 0 {
+                        Vector3::x() * sign
+                    } else {
+                        Vector3::y() * sign
+                    });
                 }
             }
         }
         let labels = vec![0; points.len()];
-        let table = Plane { normal: Vector3::z(), d: 0.0 };
+        let table = Plane {
+            normal: Vector3::z(),
+            d: 0.0,
+        };
         GraspScene::new(points, normals, labels, Some(table)).unwrap()
     }
 
@@ -304,7 +333,12 @@ pub(crate) mod tests {
     }
 
     fn params() -> PlacementParams {
-        PlacementParams { tips: [0.03, 0.02, 0.01], min_points: 10, width_margin: 0.002, table_clearance: 0.002 }
+        PlacementParams {
+            tips: [0.03, 0.02, 0.01],
+            min_points: 10,
+            width_margin: 0.002,
+            table_clearance: 0.002,
+        }
     }
 
     #[test]
@@ -313,8 +347,24 @@ pub(crate) mod tests {
         let g = Gripper::franka_hand();
         let origin = Point3::new(0.005, 0.0, 0.04);
         let mut scratch = Scratch::default();
-        gather(&scene, &g, &origin, &top_down(), &params().tips, &mut scratch);
-        let c = place(&scene, &g, &origin, &top_down(), &params(), Source::NormalAligned, &scratch).unwrap();
+        gather(
+            &scene,
+            &g,
+            &origin,
+            &top_down(),
+            &params().tips,
+            &mut scratch,
+        );
+        let c = place(
+            &scene,
+            &g,
+            &origin,
+            &top_down(),
+            &params(),
+            Source::NormalAligned,
+            &scratch,
+        )
+        .unwrap();
         assert!((c.width - 0.04).abs() < 1e-5, "{}", c.width);
         // Centred on the cube along x (the closing axis), below the top face.
         let t = c.world_from_grasp.translation.vector;
@@ -331,12 +381,44 @@ pub(crate) mod tests {
         let g = Gripper::franka_hand();
         let mut scratch = Scratch::default();
         let beside = Point3::new(0.2, 0.0, 0.04);
-        gather(&scene, &g, &beside, &top_down(), &params().tips, &mut scratch);
-        assert_eq!(place(&scene, &g, &beside, &top_down(), &params(), Source::NormalAligned, &scratch), Err(Rejection::Empty));
+        gather(
+            &scene,
+            &g,
+            &beside,
+            &top_down(),
+            &params().tips,
+            &mut scratch,
+        );
+        assert_eq!(
+            place(
+                &scene,
+                &g,
+                &beside,
+                &top_down(),
+                &params(),
+                Source::NormalAligned,
+                &scratch
+            ),
+            Err(Rejection::Empty)
+        );
         // Reaching 5 cm below the top face puts the fingertips under the table.
-        let deep = PlacementParams { tips: [0.06, 0.055, 0.05], ..params() };
+        let deep = PlacementParams {
+            tips: [0.06, 0.055, 0.05],
+            ..params()
+        };
         let origin = Point3::new(0.0, 0.0, 0.04);
         gather(&scene, &g, &origin, &top_down(), &deep.tips, &mut scratch);
-        assert_eq!(place(&scene, &g, &origin, &top_down(), &deep, Source::NormalAligned, &scratch), Err(Rejection::Collided));
+        assert_eq!(
+            place(
+                &scene,
+                &g,
+                &origin,
+                &top_down(),
+                &deep,
+                Source::NormalAligned,
+                &scratch
+            ),
+            Err(Rejection::Collided)
+        );
     }
 }

@@ -122,13 +122,19 @@ impl Gripper {
         if self.min_width >= self.max_width {
             return Err(GripperError {
                 field: "min_width",
-                problem: format!("{} m is not below max_width {} m", self.min_width, self.max_width),
+                problem: format!(
+                    "{} m is not below max_width {} m",
+                    self.min_width, self.max_width
+                ),
             });
         }
         if self.tcp_to_fingertip > self.finger_length {
             return Err(GripperError {
                 field: "tcp_to_fingertip",
-                problem: format!("{} m is longer than the finger ({} m)", self.tcp_to_fingertip, self.finger_length),
+                problem: format!(
+                    "{} m is longer than the finger ({} m)",
+                    self.tcp_to_fingertip, self.finger_length
+                ),
             });
         }
         Ok(())
@@ -139,8 +145,16 @@ impl Gripper {
     pub fn boxes(&self, tip: f32, opening: f32, shift: f32) -> HandBoxes {
         let finger_x = tip - self.finger_length / 2.0;
         let finger_y = opening / 2.0 + self.finger_thickness / 2.0;
-        let finger_half = Vector3::new(self.finger_length / 2.0, self.finger_thickness / 2.0, self.finger_width / 2.0);
-        let palm_half = Vector3::new(self.palm_depth / 2.0, self.palm_length / 2.0, self.palm_width / 2.0);
+        let finger_half = Vector3::new(
+            self.finger_length / 2.0,
+            self.finger_thickness / 2.0,
+            self.finger_width / 2.0,
+        );
+        let palm_half = Vector3::new(
+            self.palm_depth / 2.0,
+            self.palm_length / 2.0,
+            self.palm_width / 2.0,
+        );
         HandBoxes {
             fingers: [
                 (Vector3::new(finger_x, shift - finger_y, 0.0), finger_half),
@@ -152,7 +166,11 @@ impl Gripper {
             ),
             closing: (
                 Vector3::new(finger_x, shift, 0.0),
-                Vector3::new(self.finger_length / 2.0, opening / 2.0, self.finger_width / 2.0),
+                Vector3::new(
+                    self.finger_length / 2.0,
+                    opening / 2.0,
+                    self.finger_width / 2.0,
+                ),
             ),
         }
     }

@@ -19,6 +19,8 @@ pub use candidate::{Candidate, Rejection};
 pub use gripper::{Gripper, GripperError};
 pub use metrics::{FRICTION_GRID, Quality};
 pub use nms::NmsParams;
-pub use planner::{GraspCounts, PlanError, PlanParams, PlannedGrasp, Planning, Ranking, Scorer, plan};
+pub use planner::{
+    GraspCounts, PlanError, PlanParams, PlannedGrasp, Planning, Ranking, Scorer, plan,
+};
 pub use sampler::{Constraints, SamplerParams};
 pub use scene::{GraspScene, Plane};

@@ -65,7 +65,11 @@ fn wrenches(
     for (contact, normal) in contacts.iter().zip(normals) {
         let inward: Vector3<f64> = -normal.cast::<f64>();
         let r: Vector3<f64> = (contact - centre).cast::<f64>() / torque_scale;
-        let helper = if inward.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+        let helper = if inward.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        };
         let t1 = inward.cross(&helper).normalize();
         let t2 = inward.cross(&t1);
         for k in 0..CONE_EDGES {
@@ -132,8 +136,10 @@ fn support(wrenches: &[SVector<f64, 6>], u: &SVector<f64, 6>) -> (f64, SVector<f
 /// minimum over unit directions of the support function. Found from fixed starts refined by
 /// projected subgradient descent on the sphere; 0 when the origin is outside (h < 0 somewhere).
 fn epsilon(wrenches: &[SVector<f64, 6>]) -> f64 {
-    let mut starts: Vec<(f64, SVector<f64, 6>)> =
-        start_directions().iter().map(|u| (support(wrenches, u).0, *u)).collect();
+    let mut starts: Vec<(f64, SVector<f64, 6>)> = start_directions()
+        .iter()
+        .map(|u| (support(wrenches, u).0, *u))
+        .collect();
     starts.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut best = starts.first().map_or(0.0, |s| s.0);
     for (h0, u0) in starts.into_iter().take(REFINE_STARTS) {
@@ -141,7 +147,9 @@ fn epsilon(wrenches: &[SVector<f64, 6>]) -> f64 {
         for _ in 0..REFINE_STEPS {
             let (_, w) = support(wrenches, &u);
             let tangent = w - u * w.dot(&u);
-            let Some(next) = (u - tangent * step).try_normalize(1e-12) else { break };
+            let Some(next) = (u - tangent * step).try_normalize(1e-12) else {
+                break;
+            };
             let (hn, _) = support(wrenches, &next);
             if hn < h {
                 (u, h) = (next, hn);
@@ -172,10 +180,16 @@ pub fn quality(
     torque_scale: f32,
 ) -> Quality {
     let needed = friction_needed(contacts, normals);
-    let w: Vec<SVector<f64, 6>> = wrenches(contacts, normals, object_centre, f64::from(friction), f64::from(torque_scale.max(1e-3)))
-        .iter()
-        .map(|w| SVector::<f64, 6>::from_row_slice(w))
-        .collect();
+    let w: Vec<SVector<f64, 6>> = wrenches(
+        contacts,
+        normals,
+        object_centre,
+        f64::from(friction),
+        f64::from(torque_scale.max(1e-3)),
+    )
+    .iter()
+    .map(|w| SVector::<f64, 6>::from_row_slice(w))
+    .collect();
     let (epsilon, gws_volume) = (epsilon(&w), wrench_volume(&w));
     Quality {
         friction_needed: needed,
@@ -192,7 +206,10 @@ mod tests {
     fn pair(angle: f32) -> ([Point3<f32>; 2], [Vector3<f32>; 2]) {
         // Contacts on ±x of the origin; normals tilted by `angle` from the closing line.
         let (s, c) = angle.sin_cos();
-        ([Point3::new(-0.02, 0.0, 0.0), Point3::new(0.02, 0.0, 0.0)], [Vector3::new(-c, s, 0.0), Vector3::new(c, s, 0.0)])
+        (
+            [Point3::new(-0.02, 0.0, 0.0), Point3::new(0.02, 0.0, 0.0)],
+            [Vector3::new(-c, s, 0.0), Vector3::new(c, s, 0.0)],
+        )
     }
 
     #[test]
@@ -214,8 +231,14 @@ mod tests {
         let straight = quality(&p, &n, &centre, 0.5, 0.04);
         let (p2, n2) = pair(0.35);
         let tilted = quality(&p2, &n2, &centre, 0.5, 0.04);
-        assert!(straight.epsilon > 0.0 && straight.gws_volume > 0.0, "{straight:?}");
-        assert!(tilted.epsilon < straight.epsilon, "{tilted:?} vs {straight:?}");
+        assert!(
+            straight.epsilon > 0.0 && straight.gws_volume > 0.0,
+            "{straight:?}"
+        );
+        assert!(
+            tilted.epsilon < straight.epsilon,
+            "{tilted:?} vs {straight:?}"
+        );
         let grippy = quality(&p, &n, &centre, 1.0, 0.04);
         assert!(grippy.epsilon > straight.epsilon);
         assert!(grippy.gws_volume > straight.gws_volume);

@@ -52,13 +52,25 @@ mod tests {
     use nalgebra::Translation3;
 
     fn at(x: f32, yaw: f32) -> Isometry3<f32> {
-        Isometry3::from_parts(Translation3::new(x, 0.0, 0.0), UnitQuaternion::from_euler_angles(0.0, 0.0, yaw))
+        Isometry3::from_parts(
+            Translation3::new(x, 0.0, 0.0),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+        )
     }
 
     #[test]
     fn near_duplicates_are_suppressed() {
-        let poses = [at(0.0, 0.0), at(0.01, 0.1), at(0.05, 0.0), at(0.0, 1.2), at(0.2, 0.0)];
-        assert_eq!(suppress(&poses, &NmsParams::default(), 10), vec![0, 2, 3, 4]);
+        let poses = [
+            at(0.0, 0.0),
+            at(0.01, 0.1),
+            at(0.05, 0.0),
+            at(0.0, 1.2),
+            at(0.2, 0.0),
+        ];
+        assert_eq!(
+            suppress(&poses, &NmsParams::default(), 10),
+            vec![0, 2, 3, 4]
+        );
         assert_eq!(suppress(&poses, &NmsParams::default(), 2), vec![0, 2]);
     }
 

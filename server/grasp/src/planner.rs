@@ -19,7 +19,12 @@ use crate::scene::GraspScene;
 /// Scores candidates with a learned model: a success probability in [0, 1] each.
 pub trait Scorer: Send + Sync {
     /// One score per candidate, in order.
-    fn score(&self, scene: &GraspScene, gripper: &Gripper, candidates: &[Candidate]) -> Result<Vec<f32>, String>;
+    fn score(
+        &self,
+        scene: &GraspScene,
+        gripper: &Gripper,
+        candidates: &[Candidate],
+    ) -> Result<Vec<f32>, String>;
 }
 
 /// How the result is ordered.
@@ -143,7 +148,13 @@ pub fn plan(
     }
     let mut stages = Vec::new();
     let start = Instant::now();
-    let sampled = sampler::sample(scene, gripper, &params.sampler, &params.constraints, camera_in_world);
+    let sampled = sampler::sample(
+        scene,
+        gripper,
+        &params.sampler,
+        &params.constraints,
+        camera_in_world,
+    );
     stages.push(("sample", start.elapsed()));
     let mut counts = GraspCounts {
         sampled: sampled.evaluated,
@@ -163,7 +174,8 @@ pub fn plan(
     let prescore: Vec<f32> = candidates
         .iter()
         .map(|c| {
-            let fc = (1.0 - metrics::friction_needed(&c.contacts, &c.contact_normals) / max_fc).clamp(0.0, 1.0);
+            let fc = (1.0 - metrics::friction_needed(&c.contacts, &c.contact_normals) / max_fc)
+                .clamp(0.0, 1.0);
             let depth = (c.depth / (0.8 * gripper.finger_length)).clamp(0.0, 1.0);
             (W_FORCE_CLOSURE * fc + W_DEPTH * depth) / (W_FORCE_CLOSURE + W_DEPTH)
         })
@@ -173,10 +185,23 @@ pub fn plan(
     let torque_scale = gripper.max_width / 2.0;
     let reference = ideal_epsilon(friction, torque_scale);
     let quality_of = |c: &Candidate| {
-        let centre = centres.get(&c.object_id).copied().unwrap_or_else(|| Point3::from(c.world_from_grasp.translation.vector));
-        let q = metrics::quality(&c.contacts, &c.contact_normals, &centre, friction, torque_scale);
+        let centre = centres
+            .get(&c.object_id)
+            .copied()
+            .unwrap_or_else(|| Point3::from(c.world_from_grasp.translation.vector));
+        let q = metrics::quality(
+            &c.contacts,
+            &c.contact_normals,
+            &centre,
+            friction,
+            torque_scale,
+        );
         let fc = (1.0 - q.friction_needed / max_fc).clamp(0.0, 1.0);
-        let eps = if reference > 0.0 { (q.epsilon / reference).clamp(0.0, 1.0) } else { 0.0 };
+        let eps = if reference > 0.0 {
+            (q.epsilon / reference).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         let depth = (c.depth / (0.8 * gripper.finger_length)).clamp(0.0, 1.0);
         (q, W_FORCE_CLOSURE * fc + W_EPSILON * eps + W_DEPTH * depth)
     };
@@ -185,7 +210,9 @@ pub fn plan(
     let mut learned: Vec<Option<f32>> = vec![None; candidates.len()];
     match params.ranking {
         Ranking::Random => {
-            order.shuffle(&mut ChaCha8Rng::seed_from_u64(params.sampler.seed ^ 0x9e37_79b9_7f4a_7c15));
+            order.shuffle(&mut ChaCha8Rng::seed_from_u64(
+                params.sampler.seed ^ 0x9e37_79b9_7f4a_7c15,
+            ));
         }
         Ranking::Analytic => sort_by(&mut order, &prescore),
         Ranking::Learned => {
@@ -196,7 +223,11 @@ pub fn plan(
                 .map_err(PlanError::Scorer)?;
             stages.push(("learned", start.elapsed()));
             if scores.len() != candidates.len() {
-                return Err(PlanError::Scorer(format!("{} scores for {} candidates", scores.len(), candidates.len())));
+                return Err(PlanError::Scorer(format!(
+                    "{} scores for {} candidates",
+                    scores.len(),
+                    candidates.len()
+                )));
             }
             learned = scores.iter().map(|s| Some(*s)).collect();
             sort_by(&mut order, &scores);
@@ -244,13 +275,22 @@ pub fn plan(
         })
         .collect();
     counts.kept = grasps.len() as u32;
-    counts.suppressed = (scored.len() as u32).saturating_sub(counts.kept).min(scored.len() as u32);
-    Ok(Planning { grasps, counts, stages })
+    counts.suppressed = (scored.len() as u32)
+        .saturating_sub(counts.kept)
+        .min(scored.len() as u32);
+    Ok(Planning {
+        grasps,
+        counts,
+        stages,
+    })
 }
 
 fn sort_by(order: &mut [usize], scores: &[f32]) {
     order.sort_by(|&a, &b| {
-        let (sa, sb) = (scores.get(a).copied().unwrap_or(0.0), scores.get(b).copied().unwrap_or(0.0));
+        let (sa, sb) = (
+            scores.get(a).copied().unwrap_or(0.0),
+            scores.get(b).copied().unwrap_or(0.0),
+        );
         sb.total_cmp(&sa).then(a.cmp(&b))
     });
 }
@@ -263,14 +303,26 @@ fn object_centres(scene: &GraspScene) -> HashMap<u32, Point3<f32>> {
         entry.0 += p.coords;
         entry.1 += 1;
     }
-    sums.into_iter().map(|(l, (s, n))| (l, Point3::from(s / n.max(1) as f32))).collect()
+    sums.into_iter()
+        .map(|(l, (s, n))| (l, Point3::from(s / n.max(1) as f32)))
+        .collect()
 }
 
 /// ε of a perfectly antipodal pair across the torque scale: the normaliser of ε.
 fn ideal_epsilon(friction: f32, torque_scale: f32) -> f32 {
-    let contacts = [Point3::new(-torque_scale / 2.0, 0.0, 0.0), Point3::new(torque_scale / 2.0, 0.0, 0.0)];
+    let contacts = [
+        Point3::new(-torque_scale / 2.0, 0.0, 0.0),
+        Point3::new(torque_scale / 2.0, 0.0, 0.0),
+    ];
     let normals = [-nalgebra::Vector3::x(), nalgebra::Vector3::x()];
-    metrics::quality(&contacts, &normals, &Point3::origin(), friction, torque_scale).epsilon
+    metrics::quality(
+        &contacts,
+        &normals,
+        &Point3::origin(),
+        friction,
+        torque_scale,
+    )
+    .epsilon
 }
 
 #[cfg(test)]
@@ -279,9 +331,17 @@ mod tests {
 
     struct Fixed;
     impl Scorer for Fixed {
-        fn score(&self, _: &GraspScene, _: &Gripper, candidates: &[Candidate]) -> Result<Vec<f32>, String> {
+        fn score(
+            &self,
+            _: &GraspScene,
+            _: &Gripper,
+            candidates: &[Candidate],
+        ) -> Result<Vec<f32>, String> {
             // Prefers grasps held lower on the object.
-            Ok(candidates.iter().map(|c| 1.0 - c.world_from_grasp.translation.z * 10.0).collect())
+            Ok(candidates
+                .iter()
+                .map(|c| 1.0 - c.world_from_grasp.translation.z * 10.0)
+                .collect())
         }
     }
 
@@ -310,10 +370,27 @@ mod tests {
     #[test]
     fn learned_ranking_uses_the_scorer_and_needs_one() {
         let scene = crate::candidate::tests::cube_scene();
-        let params = PlanParams { ranking: Ranking::Learned, ..PlanParams::default() };
-        assert_eq!(plan(&scene, &Gripper::franka_hand(), &params, &camera(), None).unwrap_err(), PlanError::NoScorer);
-        let plan = plan(&scene, &Gripper::franka_hand(), &params, &camera(), Some(&Fixed)).unwrap();
-        let heights: Vec<f32> = plan.grasps.iter().map(|g| g.candidate.world_from_grasp.translation.z).collect();
+        let params = PlanParams {
+            ranking: Ranking::Learned,
+            ..PlanParams::default()
+        };
+        assert_eq!(
+            plan(&scene, &Gripper::franka_hand(), &params, &camera(), None).unwrap_err(),
+            PlanError::NoScorer
+        );
+        let plan = plan(
+            &scene,
+            &Gripper::franka_hand(),
+            &params,
+            &camera(),
+            Some(&Fixed),
+        )
+        .unwrap();
+        let heights: Vec<f32> = plan
+            .grasps
+            .iter()
+            .map(|g| g.candidate.world_from_grasp.translation.z)
+            .collect();
         for pair in heights.windows(2) {
             assert!(pair[0] <= pair[1] + 1e-6, "{heights:?}");
         }
@@ -323,7 +400,10 @@ mod tests {
     #[test]
     fn random_ranking_is_seeded() {
         let scene = crate::candidate::tests::cube_scene();
-        let params = PlanParams { ranking: Ranking::Random, ..PlanParams::default() };
+        let params = PlanParams {
+            ranking: Ranking::Random,
+            ..PlanParams::default()
+        };
         let a = plan(&scene, &Gripper::franka_hand(), &params, &camera(), None).unwrap();
         let b = plan(&scene, &Gripper::franka_hand(), &params, &camera(), None).unwrap();
         assert_eq!(a.grasps, b.grasps);

@@ -52,12 +52,14 @@ pub struct Constraints {
 
 impl Constraints {
     fn approach_ok(&self, x: &Vector3<f32>) -> bool {
-        self.approach.is_none_or(|(direction, angle)| x.dot(&direction) >= angle.cos())
+        self.approach
+            .is_none_or(|(direction, angle)| x.dot(&direction) >= angle.cos())
     }
 
     fn workspace_ok(&self, p: &Point3<f32>) -> bool {
         self.workspace.is_none_or(|(lo, hi)| {
-            (0..3).all(|i| p.coords.get(i) >= lo.coords.get(i) && p.coords.get(i) <= hi.coords.get(i))
+            (0..3)
+                .all(|i| p.coords.get(i) >= lo.coords.get(i) && p.coords.get(i) <= hi.coords.get(i))
         })
     }
 }
@@ -113,7 +115,11 @@ fn frame(x: &Vector3<f32>, y: &Vector3<f32>) -> Rotation3<f32> {
 
 /// Two unit vectors perpendicular to `axis` and to each other.
 fn basis(axis: &Vector3<f32>) -> (Vector3<f32>, Vector3<f32>) {
-    let helper = if axis.z.abs() < 0.9 { Vector3::z() } else { Vector3::x() };
+    let helper = if axis.z.abs() < 0.9 {
+        Vector3::z()
+    } else {
+        Vector3::x()
+    };
     let u = axis.cross(&helper).normalize();
     (u, axis.cross(&u))
 }
@@ -171,8 +177,16 @@ pub fn sample(
                         continue;
                     }
                     candidate::gather(scene, gripper, &p, &rotation, &placement.tips, scratch);
-                    let outcome = candidate::place(scene, gripper, &p, &rotation, &placement, Source::NormalAligned, scratch)
-                        .and_then(|c| workspace(c, constraints));
+                    let outcome = candidate::place(
+                        scene,
+                        gripper,
+                        &p,
+                        &rotation,
+                        &placement,
+                        Source::NormalAligned,
+                        scratch,
+                    )
+                    .and_then(|c| workspace(c, constraints));
                     out.record(outcome);
                 }
             } else {
@@ -183,8 +197,12 @@ pub fn sample(
                 let centre = Point3::from((p.coords + partner.coords) / 2.0);
                 let y = (partner - p).normalize();
                 let (a, _) = basis(&y);
-                let toward = (centre - camera_in_world).try_normalize(1e-6).unwrap_or(-Vector3::z());
-                let reference = (toward - y * toward.dot(&y)).try_normalize(1e-6).unwrap_or(a);
+                let toward = (centre - camera_in_world)
+                    .try_normalize(1e-6)
+                    .unwrap_or(-Vector3::z());
+                let reference = (toward - y * toward.dot(&y))
+                    .try_normalize(1e-6)
+                    .unwrap_or(a);
                 let side = y.cross(&reference);
                 for k in 0..rotations {
                     let theta = std::f32::consts::PI * (k as f32 / rotations as f32 - 0.5);
@@ -194,13 +212,22 @@ pub fn sample(
                         continue;
                     }
                     let rotation = frame(&x, &y);
-                    if candidate::table_blocks(scene, gripper, &centre, &rotation, &antipodal.tips) {
+                    if candidate::table_blocks(scene, gripper, &centre, &rotation, &antipodal.tips)
+                    {
                         out.record(Err(Rejection::Collided));
                         continue;
                     }
                     candidate::gather(scene, gripper, &centre, &rotation, &antipodal.tips, scratch);
-                    let outcome = candidate::place(scene, gripper, &centre, &rotation, &antipodal, Source::Antipodal, scratch)
-                        .and_then(|c| workspace(c, constraints));
+                    let outcome = candidate::place(
+                        scene,
+                        gripper,
+                        &centre,
+                        &rotation,
+                        &antipodal,
+                        Source::Antipodal,
+                        scratch,
+                    )
+                    .and_then(|c| workspace(c, constraints));
                     out.record(outcome);
                 }
             }
@@ -233,10 +260,16 @@ fn antipodal_partner(
     let direction = -n;
     let reach = gripper.max_width - 0.004;
     let mut found = Vec::new();
-    scene.within(&(p + direction * (reach / 2.0)), reach / 2.0 + 0.003, &mut found);
+    scene.within(
+        &(p + direction * (reach / 2.0)),
+        reach / 2.0 + 0.003,
+        &mut found,
+    );
     let mut best: Option<(f32, Point3<f32>)> = None;
     for index in found {
-        let Some((q, m, l)) = scene.point(index) else { continue };
+        let Some((q, m, l)) = scene.point(index) else {
+            continue;
+        };
         if l != label {
             continue;
         }
@@ -263,7 +296,11 @@ mod tests {
     fn a_cube_yields_candidates_deterministically() {
         let scene = crate::candidate::tests::cube_scene();
         let gripper = Gripper::franka_hand();
-        let params = SamplerParams { num_samples: 60, seed: 7, ..SamplerParams::default() };
+        let params = SamplerParams {
+            num_samples: 60,
+            seed: 7,
+            ..SamplerParams::default()
+        };
         let camera = Point3::new(0.3, 0.0, 0.5);
         let a = sample(&scene, &gripper, &params, &Constraints::default(), &camera);
         let b = sample(&scene, &gripper, &params, &Constraints::default(), &camera);
@@ -271,7 +308,11 @@ mod tests {
         assert_eq!(a.candidates, b.candidates);
         assert_eq!(
             a.evaluated,
-            a.candidates.len() as u32 + a.collided + a.empty + a.out_of_range + a.workspace_rejected
+            a.candidates.len() as u32
+                + a.collided
+                + a.empty
+                + a.out_of_range
+                + a.workspace_rejected
         );
         // Every candidate holds the 4 cm cube across it: straight (4 cm), askew (up to 4√2) or
         // across a corner (a shorter chord).
@@ -285,9 +326,22 @@ mod tests {
     fn a_top_down_cone_keeps_only_top_down_approaches() {
         let scene = crate::candidate::tests::cube_scene();
         let gripper = Gripper::franka_hand();
-        let constraints = Constraints { approach: Some((-Vector3::z(), 0.3)), workspace: None };
-        let params = SamplerParams { num_samples: 60, seed: 7, ..SamplerParams::default() };
-        let s = sample(&scene, &gripper, &params, &constraints, &Point3::new(0.3, 0.0, 0.5));
+        let constraints = Constraints {
+            approach: Some((-Vector3::z(), 0.3)),
+            workspace: None,
+        };
+        let params = SamplerParams {
+            num_samples: 60,
+            seed: 7,
+            ..SamplerParams::default()
+        };
+        let s = sample(
+            &scene,
+            &gripper,
+            &params,
+            &constraints,
+            &Point3::new(0.3, 0.0, 0.5),
+        );
         assert!(s.approach_rejected > 0);
         assert!(!s.candidates.is_empty());
         for c in &s.candidates {

@@ -104,7 +104,11 @@ impl GraspScene {
     /// The point and normal at an index.
     pub fn point(&self, index: u32) -> Option<(Point3<f32>, Vector3<f32>, u32)> {
         let i = index as usize;
-        Some((*self.points.get(i)?, *self.normals.get(i)?, *self.labels.get(i)?))
+        Some((
+            *self.points.get(i)?,
+            *self.normals.get(i)?,
+            *self.labels.get(i)?,
+        ))
     }
 
     /// Number of points.

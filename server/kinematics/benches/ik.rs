@@ -10,9 +10,10 @@
 
 use std::hint::black_box;
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{Criterion, criterion_group, criterion_main};
 use graspd_kinematics::{
-    load_builtin_robots, AnalyticSolver, Chain, IkMode, IkRequest, InverseKinematicsSolver, NumericalSolver,
+    AnalyticSolver, Chain, IkMode, IkRequest, InverseKinematicsSolver, NumericalSolver,
+    load_builtin_robots,
 };
 use nalgebra::Isometry3;
 use rand::SeedableRng;
@@ -21,12 +22,18 @@ use rand_chacha::ChaCha8Rng;
 fn robot(name: &str) -> Chain {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots");
     let robots = load_builtin_robots(dir).expect("built-in robots load");
-    robots.into_iter().find(|r| r.name == name).map(|r| r.chain).expect("robot is built in")
+    robots
+        .into_iter()
+        .find(|r| r.name == name)
+        .map(|r| r.chain)
+        .expect("robot is built in")
 }
 
 fn targets(chain: &Chain, count: usize) -> Vec<Isometry3<f64>> {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    (0..count).map(|_| chain.fk(&chain.random_configuration(&mut rng))).collect()
+    (0..count)
+        .map(|_| chain.fk(&chain.random_configuration(&mut rng)))
+        .collect()
 }
 
 fn bench(c: &mut Criterion) {
@@ -41,26 +48,41 @@ fn bench(c: &mut Criterion) {
     c.bench_function("ik/analytic/ur5e/all", |b| {
         b.iter(|| {
             i = (i + 1) % ur_targets.len();
-            let target = ur_targets.get(i).copied().unwrap_or_else(Isometry3::identity);
+            let target = ur_targets
+                .get(i)
+                .copied()
+                .unwrap_or_else(Isometry3::identity);
             black_box(analytic.solve(&ur5e, black_box(&target), &request).ok())
         })
     });
 
     let numerical = NumericalSolver::default();
-    let request = IkRequest { mode: IkMode::Numerical, ..IkRequest::default() };
+    let request = IkRequest {
+        mode: IkMode::Numerical,
+        ..IkRequest::default()
+    };
     let mut j = 0usize;
     c.bench_function("ik/numerical/panda/mid", |b| {
         b.iter(|| {
             j = (j + 1) % panda_targets.len();
-            let target = panda_targets.get(j).copied().unwrap_or_else(Isometry3::identity);
+            let target = panda_targets
+                .get(j)
+                .copied()
+                .unwrap_or_else(Isometry3::identity);
             black_box(numerical.solve(&panda, black_box(&target), &request).ok())
         })
     });
 
     let q = panda.mid_configuration();
-    c.bench_function("fk/panda", |b| b.iter(|| black_box(panda.fk(black_box(&q)))));
-    c.bench_function("jacobian/panda", |b| b.iter(|| black_box(panda.jacobian(black_box(&q)))));
-    c.bench_function("link_poses/panda", |b| b.iter(|| black_box(panda.link_poses(black_box(&q)))));
+    c.bench_function("fk/panda", |b| {
+        b.iter(|| black_box(panda.fk(black_box(&q))))
+    });
+    c.bench_function("jacobian/panda", |b| {
+        b.iter(|| black_box(panda.jacobian(black_box(&q))))
+    });
+    c.bench_function("link_poses/panda", |b| {
+        b.iter(|| black_box(panda.link_poses(black_box(&q))))
+    });
     let q = ur5e.mid_configuration();
     c.bench_function("fk/ur5e", |b| b.iter(|| black_box(ur5e.fk(black_box(&q)))));
 }

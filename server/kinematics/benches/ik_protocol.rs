@@ -20,8 +20,7 @@ use std::f64::consts::{FRAC_PI_2, PI, TAU};
 use std::time::{Duration, Instant};
 
 use graspd_kinematics::{
-    load_builtin_robots, pose_error, Chain, IkMode, IkRequest, JointVector,
-    Tolerance,
+    Chain, IkMode, IkRequest, JointVector, Tolerance, load_builtin_robots, pose_error,
 };
 use nalgebra::Isometry3;
 use rand::{Rng, SeedableRng};
@@ -51,7 +50,12 @@ impl Row {
         let n = self.times_us.len().max(1) as f64;
         let mut sorted = self.times_us.clone();
         sorted.sort_by(f64::total_cmp);
-        let pick = |f: f64| sorted.get(((sorted.len() as f64 - 1.0) * f).round() as usize).copied().unwrap_or(f64::NAN);
+        let pick = |f: f64| {
+            sorted
+                .get(((sorted.len() as f64 - 1.0) * f).round() as usize)
+                .copied()
+                .unwrap_or(f64::NAN)
+        };
         let mean = self.times_us.iter().sum::<f64>() / n;
         let ok6 = self.best.iter().filter(|r| **r <= TOL).count() as f64 / n;
         let ok3 = self.best.iter().filter(|r| **r <= 1e-3).count() as f64 / n;
@@ -79,7 +83,9 @@ fn targets(chain: &Chain, count: usize, seed: u64) -> Vec<JointVector> {
 }
 
 fn residual(chain: &Chain, q: &[f64], target: &Isometry3<f64>) -> f64 {
-    let Ok(q) = chain.joint_vector(q.to_vec()) else { return f64::INFINITY };
+    let Ok(q) = chain.joint_vector(q.to_vec()) else {
+        return f64::INFINITY;
+    };
     if chain.check_limits(&q).is_err() {
         return f64::INFINITY;
     }
@@ -94,20 +100,53 @@ fn same_modulo_2pi(a: &[f64], b: &[f64]) -> bool {
     })
 }
 
-fn run_ours(chain: &Chain, robot: &'static str, qs: &[JointVector], mode: IkMode, seed: &'static str) -> Row {
+fn run_ours(
+    chain: &Chain,
+    robot: &'static str,
+    qs: &[JointVector],
+    mode: IkMode,
+    seed: &'static str,
+) -> Row {
     let mut rng = ChaCha8Rng::seed_from_u64(99);
-    let mut row = Row { robot, solver: if mode == IkMode::Analytic { "graspd-analytic" } else { "graspd-numerical" }, seed, times_us: vec![], best: vec![] };
+    let mut row = Row {
+        robot,
+        solver: if mode == IkMode::Analytic {
+            "graspd-analytic"
+        } else {
+            "graspd-numerical"
+        },
+        seed,
+        times_us: vec![],
+        best: vec![],
+    };
     let mut counts = [0usize; 9];
-    let (mut worst, mut generating, mut non_singular, mut generating_ns) = (0.0f64, 0usize, 0usize, 0usize);
+    let (mut worst, mut generating, mut non_singular, mut generating_ns) =
+        (0.0f64, 0usize, 0usize, 0usize);
     for q in qs {
         let target = chain.fk(q);
-        let start_seed = if seed == "random" { Some(chain.random_configuration(&mut rng)) } else { None };
-        let request = IkRequest { mode, seed: start_seed, time_budget: BUDGET, tolerance: Tolerance { position_m: TOL, orientation_rad: TOL }, ..IkRequest::default() };
+        let start_seed = if seed == "random" {
+            Some(chain.random_configuration(&mut rng))
+        } else {
+            None
+        };
+        let request = IkRequest {
+            mode,
+            seed: start_seed,
+            time_budget: BUDGET,
+            tolerance: Tolerance {
+                position_m: TOL,
+                orientation_rad: TOL,
+            },
+            ..IkRequest::default()
+        };
         let t = Instant::now();
         let result = graspd_kinematics::solve(chain, &target, &request);
         row.times_us.push(t.elapsed().as_secs_f64() * 1e6);
         let solutions = result.map(|o| o.solutions).unwrap_or_default();
-        let best = solutions.iter().map(|s| residual(chain, s.joints.as_slice(), &target)).fold(f64::INFINITY, f64::min);
+        let best = solutions
+            .iter()
+            .map(|s| residual(chain, s.joints.as_slice(), &target))
+            .fold(f64::INFINITY, f64::min);
         row.best.push(best);
         if mode == IkMode::Analytic {
             if let Some(c) = counts.get_mut(solutions.len()) {
@@ -116,16 +155,28 @@ fn run_ours(chain: &Chain, robot: &'static str, qs: &[JointVector], mode: IkMode
             for s in &solutions {
                 worst = worst.max(residual(chain, s.joints.as_slice(), &target));
             }
-            let found = solutions.iter().any(|s| same_modulo_2pi(s.joints.as_slice(), q.as_slice()));
+            let found = solutions
+                .iter()
+                .any(|s| same_modulo_2pi(s.joints.as_slice(), q.as_slice()));
             generating += usize::from(found);
-            let singular = chain.jacobian(q).svd(false, false).singular_values.min() < SINGULAR_SIGMA;
+            let singular =
+                chain.jacobian(q).svd(false, false).singular_values.min() < SINGULAR_SIGMA;
             if !singular {
                 non_singular += 1;
                 generating_ns += usize::from(found);
             }
-            if std::env::var("IK_DEBUG").is_ok() && (solutions.is_empty() || (!singular && !found)) {
+            if std::env::var("IK_DEBUG").is_ok() && (solutions.is_empty() || (!singular && !found))
+            {
                 let sv = chain.jacobian(q).svd(false, false).singular_values.min();
-                println!("debug: q {:?} min σ {sv:e} solutions {}: {:?}", q.as_slice(), solutions.len(), solutions.iter().map(|s| (s.joints.as_slice().to_vec(), s.position_error_m)).collect::<Vec<_>>());
+                println!(
+                    "debug: q {:?} min σ {sv:e} solutions {}: {:?}",
+                    q.as_slice(),
+                    solutions.len(),
+                    solutions
+                        .iter()
+                        .map(|s| (s.joints.as_slice().to_vec(), s.position_error_m))
+                        .collect::<Vec<_>>()
+                );
             }
         }
     }
@@ -183,13 +234,23 @@ fn run_ik_geo(chain: &Chain, robot: &'static str, qs: &[JointVector]) -> Row {
     kin.p = p;
     let solver = ik_geo::robot::Robot::three_parallel_two_intersecting(kin);
     let r0 = tcp0.rotation.to_rotation_matrix();
-    let mut row = Row { robot, solver: "ik-geo", seed: "mid", times_us: vec![], best: vec![] };
+    let mut row = Row {
+        robot,
+        solver: "ik-geo",
+        seed: "mid",
+        times_us: vec![],
+        best: vec![],
+    };
     for q in qs {
         let target = chain.fk(q);
         // ik-geo's end-effector rotation is relative to the zero pose.
         let r = (target.rotation.to_rotation_matrix() * r0.inverse()).into_inner();
         let rot = na::Matrix3::from_iterator(r.iter().copied());
-        let pos = na::Vector3::new(target.translation.x, target.translation.y, target.translation.z);
+        let pos = na::Vector3::new(
+            target.translation.x,
+            target.translation.y,
+            target.translation.z,
+        );
         let t = Instant::now();
         let solutions = solver.ik(rot, pos);
         row.times_us.push(t.elapsed().as_secs_f64() * 1e6);
@@ -197,7 +258,17 @@ fn run_ik_geo(chain: &Chain, robot: &'static str, qs: &[JointVector]) -> Row {
             .iter()
             .map(|(s, _)| {
                 // Wrap into the limits (ik-geo returns angles in (−π, π]).
-                let wrapped: Vec<f64> = s.iter().zip(chain.joints()).map(|(v, j)| if j.limits.contains(*v) { *v } else { v - TAU * (v / TAU).round() }).collect();
+                let wrapped: Vec<f64> = s
+                    .iter()
+                    .zip(chain.joints())
+                    .map(|(v, j)| {
+                        if j.limits.contains(*v) {
+                            *v
+                        } else {
+                            v - TAU * (v / TAU).round()
+                        }
+                    })
+                    .collect();
                 residual(chain, &wrapped, &target)
             })
             .fold(f64::INFINITY, f64::min);
@@ -207,7 +278,14 @@ fn run_ik_geo(chain: &Chain, robot: &'static str, qs: &[JointVector]) -> Row {
 }
 
 /// k's Jacobian solver, restarted from random seeds until converged or the budget is spent.
-fn run_k(chain: &Chain, urdf_path: &str, tip: &str, robot: &'static str, qs: &[JointVector], seed: &'static str) -> Row {
+fn run_k(
+    chain: &Chain,
+    urdf_path: &str,
+    tip: &str,
+    robot: &'static str,
+    qs: &[JointVector],
+    seed: &'static str,
+) -> Row {
     use k::InverseKinematicsSolver as _;
     let kchain = k::Chain::<f64>::from_urdf_file(urdf_path).expect("panda urdf");
     let end = kchain.find_link(tip).expect("tip link");
@@ -216,15 +294,34 @@ fn run_k(chain: &Chain, urdf_path: &str, tip: &str, robot: &'static str, qs: &[J
     let tcp_inv = chain.tip_from_tcp().inverse();
     let mut rng = ChaCha8Rng::seed_from_u64(99);
     let mid = chain.mid_configuration();
-    let mut row = Row { robot, solver: "k", seed, times_us: vec![], best: vec![] };
+    let mut row = Row {
+        robot,
+        solver: "k",
+        seed,
+        times_us: vec![],
+        best: vec![],
+    };
     for q in qs {
         let target = chain.fk(q);
         let hand = target * tcp_inv;
         let goal = k::nalgebra::Isometry3::from_parts(
-            k::nalgebra::Translation3::new(hand.translation.x, hand.translation.y, hand.translation.z),
-            k::nalgebra::UnitQuaternion::from_quaternion(k::nalgebra::Quaternion::new(hand.rotation.w, hand.rotation.i, hand.rotation.j, hand.rotation.k)),
+            k::nalgebra::Translation3::new(
+                hand.translation.x,
+                hand.translation.y,
+                hand.translation.z,
+            ),
+            k::nalgebra::UnitQuaternion::from_quaternion(k::nalgebra::Quaternion::new(
+                hand.rotation.w,
+                hand.rotation.i,
+                hand.rotation.j,
+                hand.rotation.k,
+            )),
         );
-        let first = if seed == "random" { chain.random_configuration(&mut rng) } else { mid.clone() };
+        let first = if seed == "random" {
+            chain.random_configuration(&mut rng)
+        } else {
+            mid.clone()
+        };
         let t = Instant::now();
         arm.set_joint_positions_clamped(first.as_slice());
         let mut ok = solver.solve(&arm, &goal).is_ok();
@@ -233,7 +330,11 @@ fn run_k(chain: &Chain, urdf_path: &str, tip: &str, robot: &'static str, qs: &[J
             ok = solver.solve(&arm, &goal).is_ok();
         }
         row.times_us.push(t.elapsed().as_secs_f64() * 1e6);
-        row.best.push(if ok { residual(chain, &arm.joint_positions(), &target) } else { f64::INFINITY });
+        row.best.push(if ok {
+            residual(chain, &arm.joint_positions(), &target)
+        } else {
+            f64::INFINITY
+        });
     }
     row
 }
@@ -250,30 +351,92 @@ fn main() {
         .unwrap_or(10_000usize);
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots");
     let robots = load_builtin_robots(dir).expect("built-in robots");
-    let find = |name: &str| robots.iter().find(|r| r.name == name).map(|r| r.chain.clone()).expect("robot");
+    let find = |name: &str| {
+        robots
+            .iter()
+            .find(|r| r.name == name)
+            .map(|r| r.chain.clone())
+            .expect("robot")
+    };
     let ur5e = find("ur5e");
     let panda = find("panda");
     let mut rows = Vec::new();
     let ur_targets = targets(&ur5e, count, 2024);
-    rows.push(run_ours(&ur5e, "ur5e", &ur_targets, IkMode::Analytic, "mid"));
+    rows.push(run_ours(
+        &ur5e,
+        "ur5e",
+        &ur_targets,
+        IkMode::Analytic,
+        "mid",
+    ));
     rows.push(run_ik_geo(&ur5e, "ur5e", &ur_targets));
-    rows.push(run_ours(&ur5e, "ur5e", &ur_targets, IkMode::Numerical, "mid"));
-    rows.push(run_ours(&ur5e, "ur5e", &ur_targets, IkMode::Numerical, "random"));
+    rows.push(run_ours(
+        &ur5e,
+        "ur5e",
+        &ur_targets,
+        IkMode::Numerical,
+        "mid",
+    ));
+    rows.push(run_ours(
+        &ur5e,
+        "ur5e",
+        &ur_targets,
+        IkMode::Numerical,
+        "random",
+    ));
     let panda_targets = targets(&panda, count, 2025);
     for seed in ["mid", "random"] {
-        rows.push(run_ours(&panda, "panda", &panda_targets, IkMode::Numerical, seed));
-        rows.push(run_k(&panda, &format!("{dir}/panda.urdf"), "panda_hand", "panda", &panda_targets, seed));
+        rows.push(run_ours(
+            &panda,
+            "panda",
+            &panda_targets,
+            IkMode::Numerical,
+            seed,
+        ));
+        rows.push(run_k(
+            &panda,
+            &format!("{dir}/panda.urdf"),
+            "panda_hand",
+            "panda",
+            &panda_targets,
+            seed,
+        ));
     }
-    println!("\n{:<6} {:<17} {:<7} {:>8} {:>9} {:>9} {:>9} {:>10} {:>9}", "robot", "solver", "seed", "targets", "ok@1e-6", "ok@1e-3", "mean_us", "median_us", "p99_us");
+    println!(
+        "\n{:<6} {:<17} {:<7} {:>8} {:>9} {:>9} {:>9} {:>10} {:>9}",
+        "robot",
+        "solver",
+        "seed",
+        "targets",
+        "ok@1e-6",
+        "ok@1e-3",
+        "mean_us",
+        "median_us",
+        "p99_us"
+    );
     for r in &rows {
         let (ok6, ok3, mean, median, p99) = r.stats();
-        println!("{:<6} {:<17} {:<7} {:>8} {:>9.5} {:>9.5} {:>9.2} {:>10.2} {:>9.2}", r.robot, r.solver, r.seed, r.times_us.len(), ok6, ok3, mean, median, p99);
+        println!(
+            "{:<6} {:<17} {:<7} {:>8} {:>9.5} {:>9.5} {:>9.2} {:>10.2} {:>9.2}",
+            r.robot,
+            r.solver,
+            r.seed,
+            r.times_us.len(),
+            ok6,
+            ok3,
+            mean,
+            median,
+            p99
+        );
     }
     for r in &rows {
         let (ok6, ok3, mean, median, p99) = r.stats();
         println!(
             "{{\"protocol\":\"ik\",\"robot\":\"{}\",\"solver\":\"{}\",\"seed\":\"{}\",\"targets\":{},\"tol\":1e-6,\"success\":{ok6:.5},\"success_1e-3\":{ok3:.5},\"mean_us\":{mean:.3},\"median_us\":{median:.3},\"p99_us\":{p99:.3}}}",
-            r.robot, r.solver, r.seed, r.times_us.len()
+            r.robot,
+            r.solver,
+            r.seed,
+            r.times_us.len()
         );
     }
 }

@@ -71,29 +71,45 @@ pub fn load_builtin_robots(dir: impl AsRef<Path>) -> Result<Vec<BuiltinRobot>, M
     let dir = dir.as_ref();
     let manifest_path = dir.join(MANIFEST);
     let text = read(&manifest_path)?;
-    let manifest: Manifest = toml::from_str(&text)
-        .map_err(|e| ModelError::Manifest { path: manifest_path.clone(), message: e.to_string() })?;
+    let manifest: Manifest = toml::from_str(&text).map_err(|e| ModelError::Manifest {
+        path: manifest_path.clone(),
+        message: e.to_string(),
+    })?;
     manifest
         .robot
         .into_iter()
         .map(|entry| {
             let name = entry.name.clone();
-            build(dir, &manifest_path, entry).map_err(|source| ModelError::Robot { robot: name, source: Box::new(source) })
+            build(dir, &manifest_path, entry).map_err(|source| ModelError::Robot {
+                robot: name,
+                source: Box::new(source),
+            })
         })
         .collect()
 }
 
 fn read(path: &Path) -> Result<String, ModelError> {
-    std::fs::read_to_string(path).map_err(|source| ModelError::Io { path: path.to_path_buf(), source })
+    std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
-fn build(dir: &Path, manifest_path: &Path, entry: ManifestEntry) -> Result<BuiltinRobot, ModelError> {
+fn build(
+    dir: &Path,
+    manifest_path: &Path,
+    entry: ManifestEntry,
+) -> Result<BuiltinRobot, ModelError> {
     let chain = match (&entry.urdf, &entry.dh) {
-        (Some(urdf), None) => Chain::from_urdf(&read(&dir.join(urdf))?, &entry.base_link, &entry.tip_link)?,
+        (Some(urdf), None) => {
+            Chain::from_urdf(&read(&dir.join(urdf))?, &entry.base_link, &entry.tip_link)?
+        }
         (None, Some(dh)) => {
             let path: PathBuf = dir.join(dh);
-            let table = DhTable::from_toml(&read(&path)?)
-                .map_err(|e| ModelError::Manifest { path: path.clone(), message: e.to_string() })?;
+            let table = DhTable::from_toml(&read(&path)?).map_err(|e| ModelError::Manifest {
+                path: path.clone(),
+                message: e.to_string(),
+            })?;
             let chain = Chain::from_dh(&table)?;
             if chain.base_link() != entry.base_link || chain.tip_link() != entry.tip_link {
                 return Err(ModelError::Manifest {
@@ -116,11 +132,19 @@ fn build(dir: &Path, manifest_path: &Path, entry: ManifestEntry) -> Result<Built
         }
     };
     let chain = match &entry.tcp {
-        Some(TcpOffset { xyz: [x, y, z], rpy: [roll, pitch, yaw] }) => chain.with_tip_from_tcp(Isometry3::from_parts(
+        Some(TcpOffset {
+            xyz: [x, y, z],
+            rpy: [roll, pitch, yaw],
+        }) => chain.with_tip_from_tcp(Isometry3::from_parts(
             Translation3::new(*x, *y, *z),
             UnitQuaternion::from_euler_angles(*roll, *pitch, *yaw),
         ))?,
         None => chain,
     };
-    Ok(BuiltinRobot { name: entry.name, chain, source: entry.source, license: entry.license })
+    Ok(BuiltinRobot {
+        name: entry.name,
+        chain,
+        source: entry.source,
+        license: entry.license,
+    })
 }

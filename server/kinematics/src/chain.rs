@@ -38,7 +38,10 @@ pub struct JointLimits {
 
 impl JointLimits {
     /// No limits (a continuous joint).
-    pub const UNBOUNDED: Self = Self { lower: f64::NEG_INFINITY, upper: f64::INFINITY };
+    pub const UNBOUNDED: Self = Self {
+        lower: f64::NEG_INFINITY,
+        upper: f64::INFINITY,
+    };
 
     /// Whether `value` lies within the limits (inclusive).
     pub fn contains(&self, value: f64) -> bool {
@@ -54,8 +57,16 @@ impl JointLimits {
     /// The finite range random configurations are drawn from: the limits, with an infinite side
     /// replaced by ±π.
     pub fn sampling_range(&self) -> (f64, f64) {
-        let lo = if self.lower.is_finite() { self.lower } else { -std::f64::consts::PI };
-        let hi = if self.upper.is_finite() { self.upper } else { std::f64::consts::PI };
+        let lo = if self.lower.is_finite() {
+            self.lower
+        } else {
+            -std::f64::consts::PI
+        };
+        let hi = if self.upper.is_finite() {
+            self.upper
+        } else {
+            std::f64::consts::PI
+        };
         (lo, hi)
     }
 
@@ -188,16 +199,24 @@ impl Chain {
         last_from_tip: Isometry3<f64>,
     ) -> Result<Self, ModelError> {
         if joints.is_empty() {
-            return Err(ModelError::NoJoints { base: base_link, tip: tip_link });
+            return Err(ModelError::NoJoints {
+                base: base_link,
+                tip: tip_link,
+            });
         }
         for joint in &joints {
             let JointLimits { lower, upper } = joint.limits;
             let bad = lower.is_nan()
                 || upper.is_nan()
                 || lower > upper
-                || (joint.kind != JointKind::Continuous && !(lower.is_finite() && upper.is_finite()));
+                || (joint.kind != JointKind::Continuous
+                    && !(lower.is_finite() && upper.is_finite()));
             if bad {
-                return Err(ModelError::BadLimits { joint: joint.name.clone(), lower, upper });
+                return Err(ModelError::BadLimits {
+                    joint: joint.name.clone(),
+                    lower,
+                    upper,
+                });
             }
             check_isometry(&joint.parent_from_joint, &joint.name)?;
         }
@@ -295,11 +314,18 @@ impl Chain {
     pub fn joint_vector(&self, values: impl Into<Vec<f64>>) -> Result<JointVector, JointError> {
         let values = values.into();
         if values.len() != self.dof() {
-            return Err(JointError::WrongLength { expected: self.dof(), got: values.len() });
+            return Err(JointError::WrongLength {
+                expected: self.dof(),
+                got: values.len(),
+            });
         }
         for (index, (value, joint)) in values.iter().zip(&self.joints).enumerate() {
             if !value.is_finite() {
-                return Err(JointError::NonFinite { index, joint: joint.name.clone(), value: *value });
+                return Err(JointError::NonFinite {
+                    index,
+                    joint: joint.name.clone(),
+                    value: *value,
+                });
             }
         }
         Ok(JointVector(SmallVec::from_vec(values)))
@@ -343,7 +369,11 @@ impl Chain {
             .iter()
             .map(|j| {
                 let (lo, hi) = j.limits.sampling_range();
-                if hi > lo { rng.random_range(lo..=hi) } else { lo }
+                if hi > lo {
+                    rng.random_range(lo..=hi)
+                } else {
+                    lo
+                }
             })
             .collect()
     }
@@ -411,7 +441,11 @@ impl Chain {
     }
 
     /// Forward kinematics and the Jacobian in one pass; `jacobian` must have DoF columns.
-    pub(crate) fn fk_jacobian_into(&self, q: &[f64], jacobian: &mut Matrix6xX<f64>) -> Isometry3<f64> {
+    pub(crate) fn fk_jacobian_into(
+        &self,
+        q: &[f64],
+        jacobian: &mut Matrix6xX<f64>,
+    ) -> Isometry3<f64> {
         let mut base_from_frame = Isometry3::identity();
         // Joint axes and origins in the base frame, at most a handful: a small stack buffer
         // keeps this allocation free for chains up to 16 joints.
@@ -434,7 +468,9 @@ impl Chain {
         let base_from_tcp = base_from_frame * self.last_from_tip * self.tip_from_tcp;
         let tcp = base_from_tcp.translation.vector;
         let n = self.dof();
-        for (i, (axis, origin, rotational)) in axes.iter().take(n).chain(overflow.iter()).enumerate() {
+        for (i, (axis, origin, rotational)) in
+            axes.iter().take(n).chain(overflow.iter()).enumerate()
+        {
             if i >= jacobian.ncols() {
                 break;
             }
@@ -457,16 +493,28 @@ impl Chain {
         self.joint_frames(&zeros)
             .iter()
             .zip(&self.joints)
-            .map(|(frame, joint)| (frame.rotation * joint.axis.into_inner(), frame.translation.vector))
+            .map(|(frame, joint)| {
+                (
+                    frame.rotation * joint.axis.into_inner(),
+                    frame.translation.vector,
+                )
+            })
             .collect()
     }
 }
 
 fn check_isometry(iso: &Isometry3<f64>, field: &str) -> Result<(), ModelError> {
-    let values = iso.translation.vector.iter().chain(iso.rotation.coords.iter());
+    let values = iso
+        .translation
+        .vector
+        .iter()
+        .chain(iso.rotation.coords.iter());
     for value in values {
         if !value.is_finite() {
-            return Err(ModelError::NonFinite { field: field.to_owned(), value: *value });
+            return Err(ModelError::NonFinite {
+                field: field.to_owned(),
+                value: *value,
+            });
         }
     }
     Ok(())
@@ -509,17 +557,31 @@ mod tests {
                     minus[j] -= h;
                     let pose_plus = chain.fk_values(&plus);
                     let pose_minus = chain.fk_values(&minus);
-                    let linear = (pose_plus.translation.vector - pose_minus.translation.vector) / (2.0 * h);
-                    let angular = (pose_plus.rotation * pose_minus.rotation.inverse()).scaled_axis() / (2.0 * h);
+                    let linear =
+                        (pose_plus.translation.vector - pose_minus.translation.vector) / (2.0 * h);
+                    let angular = (pose_plus.rotation * pose_minus.rotation.inverse())
+                        .scaled_axis()
+                        / (2.0 * h);
                     for r in 0..3 {
-                        assert!((jacobian[(r, j)] - linear[r]).abs() < 1e-6, "{} linear {r},{j}", robot.name);
-                        assert!((jacobian[(r + 3, j)] - angular[r]).abs() < 1e-6, "{} angular {r},{j}", robot.name);
+                        assert!(
+                            (jacobian[(r, j)] - linear[r]).abs() < 1e-6,
+                            "{} linear {r},{j}",
+                            robot.name
+                        );
+                        assert!(
+                            (jacobian[(r + 3, j)] - angular[r]).abs() < 1e-6,
+                            "{} angular {r},{j}",
+                            robot.name
+                        );
                     }
                 }
                 // The Jacobian pass and the plain FK agree.
                 let mut jac = Matrix6xX::zeros(chain.dof());
                 let pose_from_jacobian_pass = chain.fk_jacobian_into(q.as_slice(), &mut jac);
-                assert!((pose_from_jacobian_pass.translation.vector - pose.translation.vector).norm() < 1e-12);
+                assert!(
+                    (pose_from_jacobian_pass.translation.vector - pose.translation.vector).norm()
+                        < 1e-12
+                );
             }
         }
     }
@@ -527,14 +589,28 @@ mod tests {
     #[test]
     fn bad_joint_vectors_are_rejected() {
         let chain = Chain::from_dh(&DhTable::ur5e()).unwrap();
-        assert_eq!(chain.joint_vector(vec![0.0; 7]), Err(JointError::WrongLength { expected: 6, got: 7 }));
+        assert_eq!(
+            chain.joint_vector(vec![0.0; 7]),
+            Err(JointError::WrongLength {
+                expected: 6,
+                got: 7
+            })
+        );
         assert!(matches!(
             chain.joint_vector(vec![0.0, 0.0, f64::NAN, 0.0, 0.0, 0.0]),
             Err(JointError::NonFinite { index: 2, .. })
         ));
-        assert!(matches!(chain.joint_vector(vec![f64::INFINITY; 6]), Err(JointError::NonFinite { index: 0, .. })));
-        let far = chain.joint_vector(vec![0.0, 0.0, 0.0, 7.0, 0.0, 0.0]).unwrap();
-        assert!(matches!(chain.check_limits(&far), Err(JointError::OutOfLimits { index: 3, .. })));
+        assert!(matches!(
+            chain.joint_vector(vec![f64::INFINITY; 6]),
+            Err(JointError::NonFinite { index: 0, .. })
+        ));
+        let far = chain
+            .joint_vector(vec![0.0, 0.0, 0.0, 7.0, 0.0, 0.0])
+            .unwrap();
+        assert!(matches!(
+            chain.check_limits(&far),
+            Err(JointError::OutOfLimits { index: 3, .. })
+        ));
         assert!(chain.check_limits(&chain.mid_configuration()).is_ok());
     }
 
@@ -548,7 +624,9 @@ mod tests {
             let names = chain.link_names();
             let tip_index = names.iter().position(|n| *n == chain.tip_link()).unwrap();
             let base_from_tcp = poses[tip_index] * chain.tip_from_tcp();
-            assert!((base_from_tcp.translation.vector - chain.fk(&q).translation.vector).norm() < 1e-12);
+            assert!(
+                (base_from_tcp.translation.vector - chain.fk(&q).translation.vector).norm() < 1e-12
+            );
             assert_eq!(names[0], chain.base_link());
         }
     }

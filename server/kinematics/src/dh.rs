@@ -115,15 +115,23 @@ impl DhTable {
 
     /// Parses a DH table from TOML (`convention = "standard"` and `[[joints]]` rows).
     pub fn from_toml(text: &str) -> Result<Self, ModelError> {
-        toml::from_str(text).map_err(|e| ModelError::BadDh { message: e.to_string() })
+        toml::from_str(text).map_err(|e| ModelError::BadDh {
+            message: e.to_string(),
+        })
     }
 }
 
 fn rz(theta: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta))
+    Isometry3::from_parts(
+        Translation3::identity(),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta),
+    )
 }
 fn rx(alpha: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&Vector3::x_axis(), alpha))
+    Isometry3::from_parts(
+        Translation3::identity(),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), alpha),
+    )
 }
 
 impl Chain {
@@ -139,7 +147,9 @@ impl Chain {
     /// ```
     pub fn from_dh(table: &DhTable) -> Result<Self, ModelError> {
         if table.joints.is_empty() {
-            return Err(ModelError::BadDh { message: "the table has no rows".to_owned() });
+            return Err(ModelError::BadDh {
+                message: "the table has no rows".to_owned(),
+            });
         }
         let mut joints = Vec::with_capacity(table.joints.len());
         let mut links = vec![LinkFrame {
@@ -149,12 +159,24 @@ impl Chain {
         }];
         let mut pending = Isometry3::identity();
         for (i, row) in table.joints.iter().enumerate() {
-            for (field, value) in [("a", row.a), ("alpha", row.alpha), ("d", row.d), ("theta_offset", row.theta_offset)] {
+            for (field, value) in [
+                ("a", row.a),
+                ("alpha", row.alpha),
+                ("d", row.d),
+                ("theta_offset", row.theta_offset),
+            ] {
                 if !value.is_finite() {
-                    return Err(ModelError::NonFinite { field: format!("dh.joints[{i}].{field}"), value });
+                    return Err(ModelError::NonFinite {
+                        field: format!("dh.joints[{i}].{field}"),
+                        value,
+                    });
                 }
             }
-            let name = if row.name.is_empty() { format!("joint{}", i + 1) } else { row.name.clone() };
+            let name = if row.name.is_empty() {
+                format!("joint{}", i + 1)
+            } else {
+                row.name.clone()
+            };
             let kind = match row.kind {
                 DhJointKind::Revolute => JointKind::Revolute,
                 DhJointKind::Prismatic => JointKind::Prismatic,
@@ -164,7 +186,10 @@ impl Chain {
             let (before, after) = match table.convention {
                 DhConvention::Standard => (
                     Isometry3::identity(),
-                    rz(row.theta_offset) * Isometry3::translation(0.0, 0.0, row.d) * Isometry3::translation(row.a, 0.0, 0.0) * rx(row.alpha),
+                    rz(row.theta_offset)
+                        * Isometry3::translation(0.0, 0.0, row.d)
+                        * Isometry3::translation(row.a, 0.0, 0.0)
+                        * rx(row.alpha),
                 ),
                 DhConvention::Modified => (
                     rx(row.alpha) * Isometry3::translation(row.a, 0.0, 0.0),
@@ -176,10 +201,17 @@ impl Chain {
                 kind,
                 parent_from_joint: pending * before,
                 axis: Vector3::z_axis(),
-                limits: JointLimits { lower: row.lower, upper: row.upper },
+                limits: JointLimits {
+                    lower: row.lower,
+                    upper: row.upper,
+                },
             });
             pending = after;
-            links.push(LinkFrame { name: format!("link{}", i + 1), after_joint: Some(i), joint_from_link: after });
+            links.push(LinkFrame {
+                name: format!("link{}", i + 1),
+                after_joint: Some(i),
+                joint_from_link: after,
+            });
         }
         let tip = format!("link{}", table.joints.len());
         Chain::new("base".to_owned(), tip, joints, links, pending)

@@ -44,7 +44,9 @@ pub enum ModelError {
         link: String,
     },
     /// A mimic joint lies on the path; its coupling is not modelled by a serial chain.
-    #[error("joint `{joint}` on the chain mimics `{mimics}`; mimic joints are not supported on the path")]
+    #[error(
+        "joint `{joint}` on the chain mimics `{mimics}`; mimic joints are not supported on the path"
+    )]
     MimicJoint {
         /// The mimic joint.
         joint: String,
@@ -52,7 +54,9 @@ pub enum ModelError {
         mimics: String,
     },
     /// A joint kind a serial chain cannot represent (floating, planar, spherical).
-    #[error("joint `{joint}` has unsupported type `{kind}` (only revolute, continuous, prismatic and fixed)")]
+    #[error(
+        "joint `{joint}` has unsupported type `{kind}` (only revolute, continuous, prismatic and fixed)"
+    )]
     UnsupportedJoint {
         /// The joint.
         joint: String,

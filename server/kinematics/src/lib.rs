@@ -22,11 +22,12 @@ pub mod error;
 pub mod ik;
 pub mod urdf;
 
-pub use builtin::{load_builtin_robots, BuiltinRobot};
-pub use chain::{pose_error, Chain, Joint, JointKind, JointLimits, JointVector};
+pub use builtin::{BuiltinRobot, load_builtin_robots};
+pub use chain::{Chain, Joint, JointKind, JointLimits, JointVector, pose_error};
 pub use dh::{DhConvention, DhJointKind, DhRow, DhTable};
 pub use error::{JointError, ModelError};
 pub use ik::{
-    solve, AnalyticSolver, IkError, IkMode, IkOutcome, IkRequest, IkSolution, InverseKinematicsSolver,
-    NumericalSolver, PseudoInverse, SolutionSet, SolverKind, Tolerance, Unreachable, UnreachableReason,
+    AnalyticSolver, IkError, IkMode, IkOutcome, IkRequest, IkSolution, InverseKinematicsSolver,
+    NumericalSolver, PseudoInverse, SolutionSet, SolverKind, Tolerance, Unreachable,
+    UnreachableReason, solve,
 };

@@ -28,11 +28,16 @@ fn declare_unbound_prefixes(urdf_text: &str) -> std::borrow::Cow<'_, str> {
         let prefix = &urdf_text[start..colon];
         let before = start.checked_sub(1).and_then(|i| bytes.get(i)).copied();
         let after_is_name = urdf_text[colon + 1..].chars().next().is_some_and(is_name);
-        if prefix.is_empty() || !after_is_name || !matches!(before, Some(b'<' | b'/' | b' ' | b'\t' | b'\n' | b'\r')) {
+        if prefix.is_empty()
+            || !after_is_name
+            || !matches!(before, Some(b'<' | b'/' | b' ' | b'\t' | b'\n' | b'\r'))
+        {
             continue;
         }
         if prefix == "xmlns" {
-            let name_end = urdf_text[colon + 1..].find(|c: char| !is_name(c)).map_or(urdf_text.len(), |i| colon + 1 + i);
+            let name_end = urdf_text[colon + 1..]
+                .find(|c: char| !is_name(c))
+                .map_or(urdf_text.len(), |i| colon + 1 + i);
             declared.push(&urdf_text[colon + 1..name_end]);
         } else if prefix != "xml" && !used.contains(&prefix) {
             used.push(prefix);
@@ -45,8 +50,15 @@ fn declare_unbound_prefixes(urdf_text: &str) -> std::borrow::Cow<'_, str> {
     if missing.is_empty() {
         return std::borrow::Cow::Borrowed(urdf_text);
     }
-    let declarations: String = missing.iter().map(|p| format!(" xmlns:{p}=\"urn:graspd:undeclared:{p}\"")).collect();
-    std::borrow::Cow::Owned(format!("{}{declarations}{}", &urdf_text[..robot_tag], &urdf_text[robot_tag..]))
+    let declarations: String = missing
+        .iter()
+        .map(|p| format!(" xmlns:{p}=\"urn:graspd:undeclared:{p}\""))
+        .collect();
+    std::borrow::Cow::Owned(format!(
+        "{}{declarations}{}",
+        &urdf_text[..robot_tag],
+        &urdf_text[robot_tag..]
+    ))
 }
 
 impl Chain {
@@ -71,8 +83,12 @@ impl Chain {
     /// # Ok::<(), Box<dyn std::error::Error>>(())
     /// ```
     pub fn from_urdf(urdf_text: &str, base_link: &str, tip_link: &str) -> Result<Self, ModelError> {
-        let robot = urdf_rs::read_from_string(&declare_unbound_prefixes(urdf_text))
-            .map_err(|e| ModelError::UrdfParse { message: e.to_string() })?;
+        let robot =
+            urdf_rs::read_from_string(&declare_unbound_prefixes(urdf_text)).map_err(|e| {
+                ModelError::UrdfParse {
+                    message: e.to_string(),
+                }
+            })?;
         Self::from_urdf_robot(&robot, base_link, tip_link)
     }
 
@@ -85,12 +101,18 @@ impl Chain {
         let link_names: HashSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
         for (field, link) in [("base_link", base_link), ("tip_link", tip_link)] {
             if !link_names.contains(link) {
-                return Err(ModelError::MissingLink { field, link: link.to_owned() });
+                return Err(ModelError::MissingLink {
+                    field,
+                    link: link.to_owned(),
+                });
             }
         }
         let mut parent_joint: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
         for joint in &robot.joints {
-            parent_joint.entry(joint.child.link.as_str()).or_default().push(joint);
+            parent_joint
+                .entry(joint.child.link.as_str())
+                .or_default()
+                .push(joint);
         }
         // A URDF is a tree: following parents from any link must end at a root. (The walk from
         // the tip below stops at the base, so a cycle above the base would go unseen.)
@@ -103,7 +125,9 @@ impl Chain {
                 }
             }
             if parent_joint.contains_key(link) {
-                return Err(ModelError::Loop { link: start.name.clone() });
+                return Err(ModelError::Loop {
+                    link: start.name.clone(),
+                });
             }
         }
         // Walk up from the tip to the base.
@@ -112,11 +136,16 @@ impl Chain {
         let mut link = tip_link;
         while link != base_link {
             if !visited.insert(link) {
-                return Err(ModelError::Loop { link: link.to_owned() });
+                return Err(ModelError::Loop {
+                    link: link.to_owned(),
+                });
             }
             let joint = match parent_joint.get(link).map(Vec::as_slice) {
                 None | Some([]) => {
-                    return Err(ModelError::NoPath { base: base_link.to_owned(), tip: tip_link.to_owned() });
+                    return Err(ModelError::NoPath {
+                        base: base_link.to_owned(),
+                        tip: tip_link.to_owned(),
+                    });
                 }
                 Some([joint]) => *joint,
                 Some(several) => {
@@ -174,11 +203,17 @@ impl Chain {
                     let axis = if axis.iter().all(|v| v.is_finite()) && axis.norm() > 1e-12 {
                         Unit::new_normalize(axis)
                     } else {
-                        return Err(ModelError::BadAxis { joint: joint.name.clone(), axis: [x, y, z] });
+                        return Err(ModelError::BadAxis {
+                            joint: joint.name.clone(),
+                            axis: [x, y, z],
+                        });
                     };
                     let limits = match kind {
                         JointKind::Continuous => JointLimits::UNBOUNDED,
-                        _ => JointLimits { lower: joint.limit.lower, upper: joint.limit.upper },
+                        _ => JointLimits {
+                            lower: joint.limit.lower,
+                            upper: joint.limit.upper,
+                        },
                     };
                     joints.push(Joint {
                         name: joint.name.clone(),
@@ -196,7 +231,13 @@ impl Chain {
                 }
             }
         }
-        Chain::new(base_link.to_owned(), tip_link.to_owned(), joints, links, pending)
+        Chain::new(
+            base_link.to_owned(),
+            tip_link.to_owned(),
+            joints,
+            links,
+            pending,
+        )
     }
 }
 
@@ -205,7 +246,10 @@ fn pose_to_isometry(pose: &urdf_rs::Pose, joint: &str) -> Result<Isometry3<f64>,
     let [roll, pitch, yaw] = pose.rpy.0;
     for value in [x, y, z, roll, pitch, yaw] {
         if !value.is_finite() {
-            return Err(ModelError::NonFinite { field: format!("joint `{joint}` origin"), value });
+            return Err(ModelError::NonFinite {
+                field: format!("joint `{joint}` origin"),
+                value,
+            });
         }
     }
     Ok(Isometry3::from_parts(
@@ -231,11 +275,20 @@ mod tests {
         let chain = super::Chain::from_urdf(urdf, "a", "b").unwrap();
         assert_eq!(chain.dof(), 1);
         let fixed = super::declare_unbound_prefixes(urdf);
-        assert!(fixed.contains("xmlns:drake=") && fixed.contains("xmlns:gz="), "{fixed}");
+        assert!(
+            fixed.contains("xmlns:drake=") && fixed.contains("xmlns:gz="),
+            "{fixed}"
+        );
         assert!(!fixed.contains("xmlns:note"), "{fixed}");
         // Declared prefixes and plain documents are left as they are.
-        let declared = urdf.replace("<robot name=\"r\">", "<robot name=\"r\" xmlns:drake=\"d\" xmlns:gz=\"g\">");
-        assert!(matches!(super::declare_unbound_prefixes(&declared), std::borrow::Cow::Borrowed(_)));
+        let declared = urdf.replace(
+            "<robot name=\"r\">",
+            "<robot name=\"r\" xmlns:drake=\"d\" xmlns:gz=\"g\">",
+        );
+        assert!(matches!(
+            super::declare_unbound_prefixes(&declared),
+            std::borrow::Cow::Borrowed(_)
+        ));
     }
 
     use super::*;
@@ -247,7 +300,10 @@ mod tests {
     }
 
     fn robot(links: &[&str], joints: &[String]) -> String {
-        let links: String = links.iter().map(|l| format!(r#"<link name="{l}"/>"#)).collect();
+        let links: String = links
+            .iter()
+            .map(|l| format!(r#"<link name="{l}"/>"#))
+            .collect();
         format!(r#"<robot name="t">{links}{}</robot>"#, joints.concat())
     }
 
@@ -255,41 +311,90 @@ mod tests {
     fn missing_link() {
         let text = robot(&["a", "b"], &[joint("j", "revolute", "a", "b", "")]);
         let err = Chain::from_urdf(&text, "a", "nope").unwrap_err();
-        assert!(matches!(err, ModelError::MissingLink { field: "tip_link", .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                ModelError::MissingLink {
+                    field: "tip_link",
+                    ..
+                }
+            ),
+            "{err}"
+        );
         let err = Chain::from_urdf(&text, "zz", "b").unwrap_err();
-        assert!(matches!(err, ModelError::MissingLink { field: "base_link", .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                ModelError::MissingLink {
+                    field: "base_link",
+                    ..
+                }
+            ),
+            "{err}"
+        );
     }
 
     #[test]
     fn no_path_between_siblings() {
-        let text = robot(&["a", "b", "c"], &[joint("j1", "revolute", "a", "b", ""), joint("j2", "revolute", "a", "c", "")]);
-        assert!(matches!(Chain::from_urdf(&text, "b", "c"), Err(ModelError::NoPath { .. })));
+        let text = robot(
+            &["a", "b", "c"],
+            &[
+                joint("j1", "revolute", "a", "b", ""),
+                joint("j2", "revolute", "a", "c", ""),
+            ],
+        );
+        assert!(matches!(
+            Chain::from_urdf(&text, "b", "c"),
+            Err(ModelError::NoPath { .. })
+        ));
     }
 
     #[test]
     fn loop_is_detected() {
         let text = robot(
             &["a", "b", "c", "d"],
-            &[joint("j1", "revolute", "b", "c", ""), joint("j2", "revolute", "c", "b", ""), joint("j3", "revolute", "a", "d", "")],
+            &[
+                joint("j1", "revolute", "b", "c", ""),
+                joint("j2", "revolute", "c", "b", ""),
+                joint("j3", "revolute", "a", "d", ""),
+            ],
         );
-        assert!(matches!(Chain::from_urdf(&text, "a", "c"), Err(ModelError::Loop { .. })));
+        assert!(matches!(
+            Chain::from_urdf(&text, "a", "c"),
+            Err(ModelError::Loop { .. })
+        ));
     }
 
     #[test]
     fn several_parents() {
-        let text = robot(&["a", "b", "c"], &[joint("j1", "revolute", "a", "c", ""), joint("j2", "revolute", "b", "c", "")]);
+        let text = robot(
+            &["a", "b", "c"],
+            &[
+                joint("j1", "revolute", "a", "c", ""),
+                joint("j2", "revolute", "b", "c", ""),
+            ],
+        );
         let err = Chain::from_urdf(&text, "a", "c").unwrap_err();
-        assert!(matches!(&err, ModelError::MultipleParents { link, .. } if link == "c"), "{err}");
+        assert!(
+            matches!(&err, ModelError::MultipleParents { link, .. } if link == "c"),
+            "{err}"
+        );
     }
 
     #[test]
     fn mimic_on_path_is_rejected() {
         let text = robot(
             &["a", "b", "c"],
-            &[joint("j1", "revolute", "a", "b", ""), joint("j2", "revolute", "b", "c", r#"<mimic joint="j1"/>"#)],
+            &[
+                joint("j1", "revolute", "a", "b", ""),
+                joint("j2", "revolute", "b", "c", r#"<mimic joint="j1"/>"#),
+            ],
         );
         let err = Chain::from_urdf(&text, "a", "c").unwrap_err();
-        assert!(matches!(&err, ModelError::MimicJoint { joint, mimics } if joint == "j2" && mimics == "j1"), "{err}");
+        assert!(
+            matches!(&err, ModelError::MimicJoint { joint, mimics } if joint == "j2" && mimics == "j1"),
+            "{err}"
+        );
         // Off the path, a mimic joint is fine.
         assert!(Chain::from_urdf(&text, "a", "b").is_ok());
     }
@@ -317,9 +422,18 @@ mod tests {
     #[test]
     fn unsupported_and_garbage() {
         let text = robot(&["a", "b"], &[joint("j", "floating", "a", "b", "")]);
-        assert!(matches!(Chain::from_urdf(&text, "a", "b"), Err(ModelError::UnsupportedJoint { .. })));
-        assert!(matches!(Chain::from_urdf("<robot", "a", "b"), Err(ModelError::UrdfParse { .. })));
+        assert!(matches!(
+            Chain::from_urdf(&text, "a", "b"),
+            Err(ModelError::UnsupportedJoint { .. })
+        ));
+        assert!(matches!(
+            Chain::from_urdf("<robot", "a", "b"),
+            Err(ModelError::UrdfParse { .. })
+        ));
         let text = robot(&["a", "b"], &[joint("j", "fixed", "a", "b", "")]);
-        assert!(matches!(Chain::from_urdf(&text, "a", "b"), Err(ModelError::NoJoints { .. })));
+        assert!(matches!(
+            Chain::from_urdf(&text, "a", "b"),
+            Err(ModelError::NoJoints { .. })
+        ));
     }
 }

@@ -189,7 +189,10 @@ impl CameraCloud {
 
 #[inline]
 fn is_valid_point(p: &Point3<f32>) -> bool {
-    p.x.is_finite() && p.y.is_finite() && p.z.is_finite() && !(p.x == 0.0 && p.y == 0.0 && p.z == 0.0)
+    p.x.is_finite()
+        && p.y.is_finite()
+        && p.z.is_finite()
+        && !(p.x == 0.0 && p.y == 0.0 && p.z == 0.0)
 }
 
 fn too_many(field: &'static str, count: usize) -> Result<(), PerceptionError> {
@@ -419,18 +422,33 @@ mod tests {
     #[test]
     fn point_cloud_drops_and_counts_invalid_points() {
         let xyz = pack(&[
-            0.1, 0.2, 0.5, // valid
-            f32::NAN, 0.0, 1.0, // NaN
-            0.0, 0.0, 0.0, // all zero
-            1.0, f32::INFINITY, 1.0, // Inf
-            0.0, 0.0, 0.7, // valid (only x, y zero)
-            -0.3, 0.1, f32::NEG_INFINITY, // -Inf
+            0.1,
+            0.2,
+            0.5, // valid
+            f32::NAN,
+            0.0,
+            1.0, // NaN
+            0.0,
+            0.0,
+            0.0, // all zero
+            1.0,
+            f32::INFINITY,
+            1.0, // Inf
+            0.0,
+            0.0,
+            0.7, // valid (only x, y zero)
+            -0.3,
+            0.1,
+            f32::NEG_INFINITY, // -Inf
         ]);
         let rgb: Vec<u8> = (0..18).collect();
         let cloud = decode_point_cloud(&xyz, &rgb).unwrap();
         assert_eq!(cloud.input_points, 6);
         assert_eq!(cloud.invalid_points, 4);
-        assert_eq!(cloud.points_in_camera, vec![Point3::new(0.1, 0.2, 0.5), Point3::new(0.0, 0.0, 0.7)]);
+        assert_eq!(
+            cloud.points_in_camera,
+            vec![Point3::new(0.1, 0.2, 0.5), Point3::new(0.0, 0.0, 0.7)]
+        );
         assert_eq!(cloud.rgb, Some(vec![[0, 1, 2], [12, 13, 14]]));
         assert!(cloud.pixels.is_none());
         let plain = decode_point_cloud(&xyz, &[]).unwrap();
@@ -443,7 +461,10 @@ mod tests {
         let xyz = pack(&[0.1, 0.2, 0.5, 0.1, 0.2, 0.5]);
         let e = decode_point_cloud(&xyz[..13], &[]).unwrap_err();
         assert_eq!(e.field(), "point_cloud.xyz");
-        assert!(e.to_string().starts_with("point_cloud.xyz: 13 bytes"), "{e}");
+        assert!(
+            e.to_string().starts_with("point_cloud.xyz: 13 bytes"),
+            "{e}"
+        );
         let e = decode_point_cloud(&xyz, &[1, 2, 3]).unwrap_err();
         assert_eq!(e.field(), "point_cloud.rgb");
         assert!(e.to_string().contains("expected 6 bytes"), "{e}");
@@ -489,7 +510,10 @@ mod tests {
         for (p, e) in cloud.points_in_camera.iter().zip(&expected) {
             assert!((p - e).norm() < 1e-6, "{p} vs {e}");
         }
-        assert_eq!(cloud.rgb, Some(vec![[3, 4, 5], [6, 7, 8], [9, 10, 11], [15, 16, 17]]));
+        assert_eq!(
+            cloud.rgb,
+            Some(vec![[3, 4, 5], [6, 7, 8], [9, 10, 11], [15, 16, 17]])
+        );
         // The helper agrees.
         assert!((intrinsics().deproject(2, 0, 1.0) - expected[1]).norm() < 1e-6);
     }
@@ -522,23 +546,51 @@ mod tests {
         let field = |image: DepthImage<'_>| deproject_depth(&image).unwrap_err().field();
         // 12 bytes is 3 × 2 × 2: right for uint16, wrong for float32.
         assert!(deproject_depth(&ok).is_ok());
-        assert_eq!(field(DepthImage { encoding: DepthEncoding::Float32, ..ok }), "depth_image.data");
-        assert_eq!(field(DepthImage { data: &data[..10], ..ok }), "depth_image.data");
+        assert_eq!(
+            field(DepthImage {
+                encoding: DepthEncoding::Float32,
+                ..ok
+            }),
+            "depth_image.data"
+        );
+        assert_eq!(
+            field(DepthImage {
+                data: &data[..10],
+                ..ok
+            }),
+            "depth_image.data"
+        );
         assert_eq!(field(DepthImage { rgb: &[0; 4], ..ok }), "depth_image.rgb");
         let with = |f: fn(&mut CameraIntrinsics)| {
             let mut k = intrinsics();
             f(&mut k);
-            DepthImage { intrinsics: k, ..ok }
+            DepthImage {
+                intrinsics: k,
+                ..ok
+            }
         };
         assert_eq!(field(with(|k| k.fx = 0.0)), "depth_image.intrinsics.fx");
-        assert_eq!(field(with(|k| k.fy = f64::NAN)), "depth_image.intrinsics.fy");
-        assert_eq!(field(with(|k| k.cx = f64::INFINITY)), "depth_image.intrinsics.cx");
+        assert_eq!(
+            field(with(|k| k.fy = f64::NAN)),
+            "depth_image.intrinsics.fy"
+        );
+        assert_eq!(
+            field(with(|k| k.cx = f64::INFINITY)),
+            "depth_image.intrinsics.cx"
+        );
         assert_eq!(field(with(|k| k.width = 0)), "depth_image.intrinsics.width");
         assert_eq!(
-            field(DepthImage { encoding: DepthEncoding::Uint16 { depth_scale: 0.0 }, ..ok }),
+            field(DepthImage {
+                encoding: DepthEncoding::Uint16 { depth_scale: 0.0 },
+                ..ok
+            }),
             "depth_image.depth_scale"
         );
-        let e = deproject_depth(&DepthImage { data: &data[..10], ..ok }).unwrap_err();
+        let e = deproject_depth(&DepthImage {
+            data: &data[..10],
+            ..ok
+        })
+        .unwrap_err();
         assert_eq!(
             e.to_string(),
             "depth_image.data: expected 12 bytes (3 × 2 pixels × 2 bytes), got 10"

@@ -131,7 +131,11 @@ fn smallest_eigenvector(a: &Matrix3<f64>) -> (Option<Unit<Vector3<f32>>>, f32) {
         .min_by(|x, y| x.1.total_cmp(y.1))
         .map(|(i, _)| i)
         .unwrap_or(0);
-    let v = eigen.eigenvectors.column(smallest).into_owned().cast::<f32>();
+    let v = eigen
+        .eigenvectors
+        .column(smallest)
+        .into_owned()
+        .cast::<f32>();
     (Unit::try_new(v, 1e-20), curvature)
 }
 

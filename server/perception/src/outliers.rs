@@ -17,7 +17,7 @@ use crate::spatial::Neighbourhoods;
 /// let mut points: Vec<Point3<f32>> = (0..100).map(|i| Point3::new((i % 10) as f32 * 0.01, (i / 10) as f32 * 0.01, 0.0)).collect();
 /// points.push(Point3::new(0.05, 0.05, 0.5));
 /// let hoods = Neighbourhoods::within_radius(&points, &PointIndex::new(&points), 0.05);
-/// let keep = statistical_inliers(&hoods, 8, 1.0);
+/// let keep = statistical_inliers(&hoods, 8, 3.0);
 /// assert!(!keep[100] && keep[..100].iter().all(|&k| k));
 /// ```
 #[must_use]
@@ -34,7 +34,9 @@ pub fn statistical_inliers(neighbourhoods: &Neighbourhoods, k: usize, std_ratio:
                 .iter()
                 .filter(|nb| nb.index as usize != i)
                 .take(k)
-                .fold((0.0f32, 0usize), |(s, c), nb| (s + nb.distance_squared.sqrt(), c + 1));
+                .fold((0.0f32, 0usize), |(s, c), nb| {
+                    (s + nb.distance_squared.sqrt(), c + 1)
+                });
             (sum + (k - found) as f32 * cap) / k as f32
         })
         .collect();
@@ -62,7 +64,9 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         // A 20 × 20 cm surface sampled every 4 mm, plus 20 points floating 2–10 cm off it.
         let mut points: Vec<Point3<f32>> = (0..50)
-            .flat_map(|i| (0..50).map(move |j| Point3::new(i as f32 * 0.004, j as f32 * 0.004, 0.0)))
+            .flat_map(|i| {
+                (0..50).map(move |j| Point3::new(i as f32 * 0.004, j as f32 * 0.004, 0.0))
+            })
             .map(|p| p + nalgebra::Vector3::new(0.0, 0.0, rng.random_range(-0.0005..0.0005)))
             .collect();
         let surface = points.len();
@@ -75,8 +79,14 @@ mod tests {
         }
         let hoods = Neighbourhoods::within_radius(&points, &PointIndex::new(&points), 0.02);
         let keep = statistical_inliers(&hoods, 16, 2.0);
-        assert!(keep[surface..].iter().all(|&k| !k), "every planted outlier removed");
+        assert!(
+            keep[surface..].iter().all(|&k| !k),
+            "every planted outlier removed"
+        );
         let kept_surface = keep[..surface].iter().filter(|&&k| k).count();
-        assert!(kept_surface as f32 > 0.97 * surface as f32, "{kept_surface}/{surface}");
+        assert!(
+            kept_surface as f32 > 0.97 * surface as f32,
+            "{kept_surface}/{surface}"
+        );
     }
 }

@@ -102,8 +102,18 @@ impl PerceptionParams {
         positive("perception.plane_distance", self.plane_distance)?;
         positive("perception.plane_max_tilt", self.plane_max_tilt)?;
         positive("perception.cluster_tolerance", self.cluster_tolerance)?;
-        at_least("perception.normal_neighbours", self.normal_neighbours, 3, "at least 3")?;
-        at_least("perception.min_cluster_points", self.min_cluster_points, 1, "at least 1")?;
+        at_least(
+            "perception.normal_neighbours",
+            self.normal_neighbours,
+            3,
+            "at least 3",
+        )?;
+        at_least(
+            "perception.min_cluster_points",
+            self.min_cluster_points,
+            1,
+            "at least 1",
+        )?;
         Ok(())
     }
 }
@@ -410,8 +420,16 @@ pub fn perceive(
     params: &PerceptionParams,
 ) -> Result<Scene, PerceptionError> {
     params.validate()?;
-    let pose_finite = world_from_camera.translation.vector.iter().all(|v| v.is_finite())
-        && world_from_camera.rotation.coords.iter().all(|v| v.is_finite());
+    let pose_finite = world_from_camera
+        .translation
+        .vector
+        .iter()
+        .all(|v| v.is_finite())
+        && world_from_camera
+            .rotation
+            .coords
+            .iter()
+            .all(|v| v.is_finite());
     if !pose_finite {
         return Err(PerceptionError::InvalidValue {
             field: "world_from_camera",
@@ -594,12 +612,22 @@ mod tests {
         // different primitives select different objects.
         let mut owners = Vec::new();
         for (i, _) in synthetic.primitives.iter().enumerate() {
-            let mask: Vec<u8> = hits.iter().map(|h| u8::from(*h == Hit::Object(i))).collect();
+            let mask: Vec<u8> = hits
+                .iter()
+                .map(|h| u8::from(*h == Hit::Object(i)))
+                .collect();
             let selection = scene
-                .select_target(&Target::Mask(ImageMask { width: 320, height: 240, data: &mask }))
+                .select_target(&Target::Mask(ImageMask {
+                    width: 320,
+                    height: 240,
+                    data: &mask,
+                }))
                 .unwrap();
             let (owner, n) = selection.objects[0];
-            assert!(n as f32 >= 0.9 * selection.indices.len() as f32, "primitive {i}: {selection:?}");
+            assert!(
+                n as f32 >= 0.9 * selection.indices.len() as f32,
+                "primitive {i}: {selection:?}"
+            );
             owners.push(owner);
         }
         let mut distinct = owners.clone();
@@ -609,7 +637,10 @@ mod tests {
         assert_eq!(c.objects, synthetic.primitives.len());
 
         // The tall box's top (z = 0.10) faces up; its cluster's box matches the primitive.
-        let top = Aabb::from_corners(Point3::new(-0.115, -0.045, 0.095), Point3::new(-0.065, 0.025, 0.105));
+        let top = Aabb::from_corners(
+            Point3::new(-0.115, -0.045, 0.095),
+            Point3::new(-0.065, 0.025, 0.105),
+        );
         let on_top = scene.points_in_box(&top);
         assert!(on_top.len() > 20);
         for &i in &on_top {
@@ -634,7 +665,12 @@ mod tests {
         assert!(!near_origin.is_empty());
         assert!(near_origin.iter().all(|&i| scene.scene_point(i).is_some()));
         let stages: Vec<&str> = scene.timings().iter().map(|(s, _)| *s).collect();
-        assert_eq!(stages, ["decode", "crop", "voxel", "plane", "outliers", "normals", "clusters"]);
+        assert_eq!(
+            stages,
+            [
+                "decode", "crop", "voxel", "plane", "outliers", "normals", "clusters"
+            ]
+        );
 
         // Deterministic.
         let again = perceive(cloud, &synthetic.world_from_camera, None, &params).unwrap();
@@ -647,7 +683,8 @@ mod tests {
     #[test]
     fn workspace_crop_and_target_errors() {
         let (synthetic, _, cloud) = frame();
-        let workspace = Aabb::from_corners(Point3::new(-0.2, -0.2, -0.05), Point3::new(0.2, 0.2, 0.3));
+        let workspace =
+            Aabb::from_corners(Point3::new(-0.2, -0.2, -0.05), Point3::new(0.2, 0.2, 0.3));
         let scene = perceive(
             cloud.clone(),
             &synthetic.world_from_camera,
@@ -657,18 +694,32 @@ mod tests {
         .unwrap();
         let c = scene.counts();
         assert!(c.workspace_points < c.input_points / 2, "{c:?}");
-        assert!(scene.points().iter().chain(scene.table_points()).all(|p| workspace.contains(p)));
+        assert!(
+            scene
+                .points()
+                .iter()
+                .chain(scene.table_points())
+                .all(|p| workspace.contains(p))
+        );
         assert!(scene.table().is_some());
 
         let e = scene.select_target(&Target::Object(99)).unwrap_err();
         assert_eq!(e.field(), "object_id");
         let mask = vec![1u8; 10];
         let e = scene
-            .select_target(&Target::Mask(ImageMask { width: 320, height: 240, data: &mask }))
+            .select_target(&Target::Mask(ImageMask {
+                width: 320,
+                height: 240,
+                data: &mask,
+            }))
             .unwrap_err();
         assert_eq!(e.field(), "mask.data");
         let e = scene
-            .select_target(&Target::Mask(ImageMask { width: 32, height: 240, data: &mask }))
+            .select_target(&Target::Mask(ImageMask {
+                width: 32,
+                height: 240,
+                data: &mask,
+            }))
             .unwrap_err();
         assert_eq!(e.field(), "mask.width");
         let b = scene.select_target(&Target::BoxInWorld(workspace)).unwrap();
@@ -676,9 +727,19 @@ mod tests {
 
         // A cloud without pixels cannot take a mask.
         let plain = CameraCloud::from_points(cloud.points_in_camera.iter().copied());
-        let scene = perceive(plain, &synthetic.world_from_camera, Some(&workspace), &PerceptionParams::default()).unwrap();
+        let scene = perceive(
+            plain,
+            &synthetic.world_from_camera,
+            Some(&workspace),
+            &PerceptionParams::default(),
+        )
+        .unwrap();
         let e = scene
-            .select_target(&Target::Mask(ImageMask { width: 320, height: 240, data: &[] }))
+            .select_target(&Target::Mask(ImageMask {
+                width: 320,
+                height: 240,
+                data: &[],
+            }))
             .unwrap_err();
         assert_eq!(e.field(), "mask");
         assert_eq!(scene.timings().first().map(|t| t.0), Some("crop"));
@@ -688,10 +749,32 @@ mod tests {
     fn parameter_and_pose_errors() {
         let cloud = CameraCloud::from_points([Point3::new(0.0, 0.0, 1.0)]);
         let pose = Isometry3::identity();
-        let bad = |p: PerceptionParams| perceive(cloud.clone(), &pose, None, &p).unwrap_err().field();
-        assert_eq!(bad(PerceptionParams { voxel_size: 0.0, ..Default::default() }), "perception.voxel_size");
-        assert_eq!(bad(PerceptionParams { cluster_tolerance: f32::NAN, ..Default::default() }), "perception.cluster_tolerance");
-        assert_eq!(bad(PerceptionParams { normal_neighbours: 2, ..Default::default() }), "perception.normal_neighbours");
+        let bad = |p: PerceptionParams| {
+            perceive(cloud.clone(), &pose, None, &p)
+                .unwrap_err()
+                .field()
+        };
+        assert_eq!(
+            bad(PerceptionParams {
+                voxel_size: 0.0,
+                ..Default::default()
+            }),
+            "perception.voxel_size"
+        );
+        assert_eq!(
+            bad(PerceptionParams {
+                cluster_tolerance: f32::NAN,
+                ..Default::default()
+            }),
+            "perception.cluster_tolerance"
+        );
+        assert_eq!(
+            bad(PerceptionParams {
+                normal_neighbours: 2,
+                ..Default::default()
+            }),
+            "perception.normal_neighbours"
+        );
         let mut nan_pose = Isometry3::identity();
         nan_pose.translation.vector.x = f64::NAN;
         let e = perceive(cloud.clone(), &nan_pose, None, &PerceptionParams::default()).unwrap_err();

@@ -170,8 +170,18 @@ fn least_squares_plane<'a>(points: impl Iterator<Item = &'a Point3<f32>> + Clone
         .iter()
         .enumerate()
         .min_by(|a, b| a.1.total_cmp(b.1))?;
-    let normal = Unit::try_new(eigen.eigenvectors.column(smallest).into_owned().cast::<f32>(), 1e-12)?;
-    Some(Plane::from_point_normal(&Point3::from(centroid.cast::<f32>()), normal))
+    let normal = Unit::try_new(
+        eigen
+            .eigenvectors
+            .column(smallest)
+            .into_owned()
+            .cast::<f32>(),
+        1e-12,
+    )?;
+    Some(Plane::from_point_normal(
+        &Point3::from(centroid.cast::<f32>()),
+        normal,
+    ))
 }
 
 #[cfg(test)]
@@ -192,7 +202,11 @@ mod tests {
     fn noisy_plane_with_clutter(seed: u64) -> (Vec<Point3<f32>>, Unit<Vector3<f32>>, f32) {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         // A plane tilted 10° about x, 5 cm above the origin, 2 mm noise; plus a box and scatter.
-        let normal = Unit::new_normalize(Vector3::new(0.0, -(10f32.to_radians().sin()), 10f32.to_radians().cos()));
+        let normal = Unit::new_normalize(Vector3::new(
+            0.0,
+            -(10f32.to_radians().sin()),
+            10f32.to_radians().cos(),
+        ));
         let d = -0.05;
         let u = normal.cross(&Vector3::x()).normalize();
         let v = normal.cross(&u);
@@ -201,13 +215,23 @@ mod tests {
             let a = rng.random_range(-0.3..0.3);
             let b = rng.random_range(-0.3..0.3);
             let on = normal.into_inner() * -d + u * a + v * b;
-            points.push(Point3::from(on + normal.into_inner() * gaussian(&mut rng, 0.002)));
+            points.push(Point3::from(
+                on + normal.into_inner() * gaussian(&mut rng, 0.002),
+            ));
         }
         for _ in 0..1500 {
             // A 10 cm cube resting on the plane, and a vertical wall: planes the tilt limit rejects.
-            let c = Vector3::new(rng.random_range(-0.05..0.05), rng.random_range(-0.05..0.05), rng.random_range(0.06..0.16));
+            let c = Vector3::new(
+                rng.random_range(-0.05..0.05),
+                rng.random_range(-0.05..0.05),
+                rng.random_range(0.06..0.16),
+            );
             points.push(Point3::from(c));
-            points.push(Point3::new(0.35, rng.random_range(-0.3..0.3), rng.random_range(0.0..0.5)));
+            points.push(Point3::new(
+                0.35,
+                rng.random_range(-0.3..0.3),
+                rng.random_range(0.0..0.5),
+            ));
         }
         (points, normal, d)
     }
@@ -227,13 +251,25 @@ mod tests {
         assert!((fit.plane.d - d).abs() < 0.001, "d = {}", fit.plane.d);
         assert!(fit.plane.signed_distance(&viewpoint) > 0.0);
         // ~99.7 % of the 5000 plane points are within 3σ.
-        assert!(fit.inlier_count >= 4900 && fit.inlier_count < 5300, "{}", fit.inlier_count);
+        assert!(
+            fit.inlier_count >= 4900 && fit.inlier_count < 5300,
+            "{}",
+            fit.inlier_count
+        );
         assert!(fit.inliers[..5000].iter().filter(|&&i| i).count() >= 4900);
 
         // Deterministic by seed.
         let again = fit_plane(&points, &params, &viewpoint).unwrap();
         assert_eq!(fit, again);
-        let other = fit_plane(&points, &RansacParams { seed: 43, ..params.clone() }, &viewpoint).unwrap();
+        let other = fit_plane(
+            &points,
+            &RansacParams {
+                seed: 43,
+                ..params.clone()
+            },
+            &viewpoint,
+        )
+        .unwrap();
         assert!(other.plane.normal.dot(&normal) > 0.9999);
     }
 
@@ -249,8 +285,15 @@ mod tests {
             ..RansacParams::default()
         };
         let fit = fit_plane(&points, &params, &Point3::origin()).unwrap();
-        assert!(fit.plane.normal.x < -0.99, "faces the viewpoint at the origin: {:?}", fit.plane);
-        let strict = RansacParams { min_inliers: 2000, ..params };
+        assert!(
+            fit.plane.normal.x < -0.99,
+            "faces the viewpoint at the origin: {:?}",
+            fit.plane
+        );
+        let strict = RansacParams {
+            min_inliers: 2000,
+            ..params
+        };
         assert!(fit_plane(&points, &strict, &Point3::origin()).is_none());
         assert!(fit_plane(&points[..2], &RansacParams::default(), &Point3::origin()).is_none());
     }

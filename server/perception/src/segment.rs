@@ -87,7 +87,11 @@ pub fn euclidean_clusters(
     }
     // Largest first; ties by smallest member (components were seeded in index order).
     let mut order: Vec<usize> = (0..components.len())
-        .filter(|&c| components.get(c).is_some_and(|m| m.len() >= min_points.max(1)))
+        .filter(|&c| {
+            components
+                .get(c)
+                .is_some_and(|m| m.len() >= min_points.max(1))
+        })
         .collect();
     order.sort_by_key(|&c| std::cmp::Reverse(components.get(c).map_or(0, Vec::len)));
 
@@ -153,17 +157,34 @@ mod tests {
 
     #[test]
     fn separates_two_boxes_a_few_cm_apart() {
-        let a = box_surface(Point3::new(0.0, 0.0, 0.0), Point3::new(0.06, 0.04, 0.08), 0.004);
-        let b = box_surface(Point3::new(0.09, 0.0, 0.0), Point3::new(0.13, 0.05, 0.05), 0.004);
+        let a = box_surface(
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(0.06, 0.04, 0.08),
+            0.004,
+        );
+        let b = box_surface(
+            Point3::new(0.09, 0.0, 0.0),
+            Point3::new(0.13, 0.05, 0.05),
+            0.004,
+        );
         let mut points = a.clone();
         points.extend(&b);
         // Two stray points, too few to be an object.
         points.push(Point3::new(0.3, 0.3, 0.3));
         points.push(Point3::new(0.305, 0.3, 0.3));
         let index = crate::spatial::PointIndex::new(&points);
-        let c = euclidean_clusters(&points, &Neighbourhoods::within_radius(&points, &index, 0.01), 0.01, 10);
+        let c = euclidean_clusters(
+            &points,
+            &Neighbourhoods::within_radius(&points, &index, 0.01),
+            0.01,
+            10,
+        );
         assert_eq!(c.clusters.len(), 2);
-        let (big, small) = if a.len() >= b.len() { (&a, &b) } else { (&b, &a) };
+        let (big, small) = if a.len() >= b.len() {
+            (&a, &b)
+        } else {
+            (&b, &a)
+        };
         assert_eq!(c.clusters[0].indices.len(), big.len());
         assert_eq!(c.clusters[1].indices.len(), small.len());
         assert_eq!(c.clusters[0].id, 0);
@@ -173,13 +194,20 @@ mod tests {
         assert!(c.labels[..a.len()].iter().all(|&l| l == la));
         let lb = c.labels[a.len()];
         assert!(lb.is_some() && lb != la);
-        assert!(c.labels[a.len()..a.len() + b.len()].iter().all(|&l| l == lb));
+        assert!(
+            c.labels[a.len()..a.len() + b.len()]
+                .iter()
+                .all(|&l| l == lb)
+        );
         assert_eq!(c.labels[points.len() - 1], None);
         let ca = &c.clusters[la.unwrap() as usize];
         assert!((ca.aabb.max - Point3::new(0.06, 0.04, 0.08)).norm() < 1e-5);
         assert!((ca.centroid.x - 0.03).abs() < 1e-3);
         // Touching at a tolerance wider than the gap merges them.
         let wide = Neighbourhoods::within_radius(&points, &index, 0.035);
-        assert_eq!(euclidean_clusters(&points, &wide, 0.035, 10).clusters.len(), 1);
+        assert_eq!(
+            euclidean_clusters(&points, &wide, 0.035, 10).clusters.len(),
+            1
+        );
     }
 }

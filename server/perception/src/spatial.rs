@@ -21,7 +21,9 @@ pub struct PointIndex {
 
 impl std::fmt::Debug for PointIndex {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("PointIndex").field("len", &self.len).finish()
+        f.debug_struct("PointIndex")
+            .field("len", &self.len)
+            .finish()
     }
 }
 
@@ -137,7 +139,10 @@ mod tests {
         assert_eq!(nn.len(), 3);
         let r = index.within_radius(&Point3::new(0.05, 0.05, 0.0), 0.0101);
         assert_eq!(r.len(), 5);
-        let b = Aabb::from_corners(Point3::new(-0.001, -0.001, -1.0), Point3::new(0.021, 0.011, 1.0));
+        let b = Aabb::from_corners(
+            Point3::new(-0.001, -0.001, -1.0),
+            Point3::new(0.021, 0.011, 1.0),
+        );
         assert_eq!(index.in_box(&points, &b), vec![0, 1, 10, 11, 20, 21]);
         let empty = PointIndex::new(&[]);
         assert!(empty.nearest_n(&Point3::origin(), 3).is_empty());

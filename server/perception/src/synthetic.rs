@@ -95,7 +95,10 @@ impl SyntheticFrame {
 #[must_use]
 pub fn look_at(eye: &Point3<f64>, target: &Point3<f64>) -> Isometry3<f64> {
     let z = (target - eye).normalize();
-    let x = z.cross(&Vector3::z()).try_normalize(1e-9).unwrap_or(Vector3::x());
+    let x = z
+        .cross(&Vector3::z())
+        .try_normalize(1e-9)
+        .unwrap_or(Vector3::x());
     let y = z.cross(&x);
     let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
     Isometry3::from_parts(
@@ -172,8 +175,11 @@ impl SyntheticScene {
         let mut hits = Vec::with_capacity(n);
         for v in 0..k.height {
             for u in 0..k.width {
-                let ray_in_camera =
-                    Vector3::new((f64::from(u) - k.cx) / k.fx, (f64::from(v) - k.cy) / k.fy, 1.0);
+                let ray_in_camera = Vector3::new(
+                    (f64::from(u) - k.cx) / k.fx,
+                    (f64::from(v) - k.cy) / k.fy,
+                    1.0,
+                );
                 let dir = rotation * ray_in_camera;
                 let (t, hit) = self.cast(&origin, &dir);
                 if hit == Hit::None || t > self.max_range {

@@ -213,7 +213,12 @@ mod tests {
         let s = 0.01;
         let mut points = Vec::new();
         // Voxel (0,0,0): 4 points; voxel (2,0,0): 1 point; voxel (-1,-1,-1): 2 points.
-        for (x, y, z) in [(0.001, 0.002, 0.003), (0.009, 0.008, 0.007), (0.005, 0.005, 0.005), (0.001, 0.001, 0.001)] {
+        for (x, y, z) in [
+            (0.001, 0.002, 0.003),
+            (0.009, 0.008, 0.007),
+            (0.005, 0.005, 0.005),
+            (0.001, 0.001, 0.001),
+        ] {
             points.push(Point3::new(x, y, z));
         }
         points.push(Point3::new(0.025, 0.001, 0.001));
@@ -240,7 +245,11 @@ mod tests {
             .flat_map(|i| {
                 (0..40).flat_map(move |j| {
                     (0..40).map(move |k| {
-                        Point3::new(0.0005 + i as f32 * 0.001, 0.0005 + j as f32 * 0.001, 0.0005 + k as f32 * 0.001)
+                        Point3::new(
+                            0.0005 + i as f32 * 0.001,
+                            0.0005 + j as f32 * 0.001,
+                            0.0005 + k as f32 * 0.001,
+                        )
                     })
                 })
             })
@@ -268,6 +277,11 @@ mod tests {
             voxel_downsample(&p, 0.0, "points").unwrap_err().field(),
             "perception.voxel_size"
         );
-        assert!(voxel_downsample(&[], 0.004, "points").unwrap().points.is_empty());
+        assert!(
+            voxel_downsample(&[], 0.004, "points")
+                .unwrap()
+                .points
+                .is_empty()
+        );
     }
 }

@@ -51,7 +51,9 @@ impl Manifest {
         let text = std::fs::read_to_string(path).map_err(|err| load(err.to_string()))?;
         let manifest: Manifest = toml::from_str(&text).map_err(|err| load(err.to_string()))?;
         if manifest.input_dim == 0 || manifest.output_dim == 0 {
-            return Err(load("input_dim and output_dim must be at least 1".to_owned()));
+            return Err(load(
+                "input_dim and output_dim must be at least 1".to_owned(),
+            ));
         }
         for (field, bounds) in [
             ("action_low", &manifest.action_low),

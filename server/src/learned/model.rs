@@ -61,9 +61,14 @@ impl TorchModel {
             model: self.name.clone(),
             reason: err.to_string(),
         };
-        let shape = [i64::try_from(rows).unwrap_or(i64::MAX), i64::try_from(cols).unwrap_or(i64::MAX)];
+        let shape = [
+            i64::try_from(rows).unwrap_or(i64::MAX),
+            i64::try_from(cols).unwrap_or(i64::MAX),
+        ];
         let output = tch::no_grad(|| -> Result<tch::Tensor, tch::TchError> {
-            let batch = tch::Tensor::f_from_slice(input)?.f_reshape(shape)?.f_to_device(self.device)?;
+            let batch = tch::Tensor::f_from_slice(input)?
+                .f_reshape(shape)?
+                .f_to_device(self.device)?;
             self.module.forward_ts(&[batch])
         })
         .map_err(failed)?;
@@ -73,8 +78,8 @@ impl TorchModel {
             .and_then(|t| t.f_contiguous())
             .map_err(failed)?;
         let values = output.numel();
-        let flat: Vec<f32> = Vec::<f32>::try_from(output.f_flatten(0, -1).map_err(failed)?)
-            .map_err(failed)?;
+        let flat: Vec<f32> =
+            Vec::<f32>::try_from(output.f_flatten(0, -1).map_err(failed)?).map_err(failed)?;
         let out_cols = values / rows;
         if out_cols * rows != values {
             return Err(LearnedError::Inference {
@@ -166,7 +171,9 @@ mod tests {
     use super::*;
 
     fn testdata(name: &str) -> PathBuf {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/testdata").join(name)
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../models/testdata")
+            .join(name)
     }
 
     /// The smoke module made by `models/testdata/make_testdata.py`: y = x·Wᵀ + b with
@@ -191,7 +198,9 @@ mod tests {
     #[test]
     fn wrong_shape_names_the_field() {
         let model = TorchModel::load("affine", &testdata("affine.pt"), tch::Device::Cpu).unwrap();
-        let err = model.forward("observations", &[1.0, 2.0], 1, 3).unwrap_err();
+        let err = model
+            .forward("observations", &[1.0, 2.0], 1, 3)
+            .unwrap_err();
         assert_eq!(
             err.to_string(),
             "observations: expected 3 values (1 rows of 3), got 2"

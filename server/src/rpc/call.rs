@@ -108,8 +108,9 @@ where
             .iter()
             .any(|prefix| request.uri().path().starts_with(prefix));
         let limits = self.shared.limits.clone();
-        let deadline = client_timeout(request.headers())
-            .map_or(limits.request_timeout, |client| client.min(limits.request_timeout));
+        let deadline = client_timeout(request.headers()).map_or(limits.request_timeout, |client| {
+            client.min(limits.request_timeout)
+        });
         let permit = if exempt {
             Admission::Exempt
         } else {
@@ -170,7 +171,9 @@ fn normalise(response: http::Response<Body>, max_message_bytes: usize) -> http::
     match Status::from_header_map(response.headers()) {
         Some(status)
             if status.code() == Code::OutOfRange
-                && status.message().contains("decoded message length too large") =>
+                && status
+                    .message()
+                    .contains("decoded message length too large") =>
         {
             Status::resource_exhausted(format!(
                 "request message too large: {} (max_message_bytes = {max_message_bytes})",
@@ -357,10 +360,21 @@ mod tests {
         let mapped = normalise(status.into_http(), 67_108_864);
         let mapped = Status::from_header_map(mapped.headers()).unwrap();
         assert_eq!(mapped.code(), Code::ResourceExhausted);
-        assert!(mapped.message().contains("found 70000000 bytes"), "{}", mapped.message());
-        assert!(mapped.message().contains("max_message_bytes"), "{}", mapped.message());
+        assert!(
+            mapped.message().contains("found 70000000 bytes"),
+            "{}",
+            mapped.message()
+        );
+        assert!(
+            mapped.message().contains("max_message_bytes"),
+            "{}",
+            mapped.message()
+        );
         // Other OUT_OF_RANGE answers are left as they are.
         let other = normalise(Status::out_of_range("joint 3 beyond limit").into_http(), 1);
-        assert_eq!(Status::from_header_map(other.headers()).unwrap().code(), Code::OutOfRange);
+        assert_eq!(
+            Status::from_header_map(other.headers()).unwrap().code(),
+            Code::OutOfRange
+        );
     }
 }

@@ -19,10 +19,12 @@ pub fn isometry(field: &str, pose: Option<&pb::Pose>) -> Result<Isometry3<f64>, 
         .translation
         .as_ref()
         .ok_or_else(|| invalid(format!("{field}.translation"), "missing"))?;
-    let q = pose
-        .rotation
-        .as_ref()
-        .ok_or_else(|| invalid(format!("{field}.rotation"), "missing (a unit quaternion x, y, z, w)"))?;
+    let q = pose.rotation.as_ref().ok_or_else(|| {
+        invalid(
+            format!("{field}.rotation"),
+            "missing (a unit quaternion x, y, z, w)",
+        )
+    })?;
     if ![t.x, t.y, t.z].iter().all(|v| v.is_finite()) {
         return Err(invalid(
             format!("{field}.translation"),
@@ -50,7 +52,10 @@ pub fn isometry(field: &str, pose: Option<&pb::Pose>) -> Result<Isometry3<f64>, 
 }
 
 /// An optional pose: absent means "not given".
-pub fn optional_isometry(field: &str, pose: Option<&pb::Pose>) -> Result<Option<Isometry3<f64>>, Status> {
+pub fn optional_isometry(
+    field: &str,
+    pose: Option<&pb::Pose>,
+) -> Result<Option<Isometry3<f64>>, Status> {
     pose.map(|p| isometry(field, Some(p))).transpose()
 }
 
@@ -59,7 +64,11 @@ pub fn pose(isometry: &Isometry3<f64>) -> pb::Pose {
     let t = isometry.translation.vector;
     let q = isometry.rotation.coords; // (i, j, k, w)
     pb::Pose {
-        translation: Some(pb::Vector3 { x: t.x, y: t.y, z: t.z }),
+        translation: Some(pb::Vector3 {
+            x: t.x,
+            y: t.y,
+            z: t.z,
+        }),
         rotation: Some(pb::Quaternion {
             x: q.x,
             y: q.y,
@@ -70,7 +79,11 @@ pub fn pose(isometry: &Isometry3<f64>) -> pb::Pose {
 }
 
 /// A joint vector for `chain`: the right length, finite, within the joint limits.
-pub fn joints_within_limits(field: &str, chain: &Chain, positions: &[f64]) -> Result<JointVector, Status> {
+pub fn joints_within_limits(
+    field: &str,
+    chain: &Chain,
+    positions: &[f64],
+) -> Result<JointVector, Status> {
     let q = chain
         .joint_vector(positions.to_vec())
         .map_err(|err| invalid(field, err))?;
@@ -85,7 +98,10 @@ pub fn tolerance(field: &str, value: f64, default: f64) -> Result<f64, Status> {
     } else if value.is_finite() && value > 0.0 {
         Ok(value)
     } else {
-        Err(invalid(field, format!("{value} is not a positive tolerance")))
+        Err(invalid(
+            field,
+            format!("{value} is not a positive tolerance"),
+        ))
     }
 }
 
@@ -125,7 +141,11 @@ mod tests {
 
     fn wire(t: [f64; 3], q: [f64; 4]) -> pb::Pose {
         pb::Pose {
-            translation: Some(pb::Vector3 { x: t[0], y: t[1], z: t[2] }),
+            translation: Some(pb::Vector3 {
+                x: t[0],
+                y: t[1],
+                z: t[2],
+            }),
             rotation: Some(pb::Quaternion {
                 x: q[0],
                 y: q[1],
@@ -148,20 +168,43 @@ mod tests {
 
     #[test]
     fn bad_poses_name_the_field() {
-        let err = isometry("targets_in_base[2]", Some(&wire([0.0; 3], [0.0, 0.0, 0.0, 2.0]))).unwrap_err();
+        let err = isometry(
+            "targets_in_base[2]",
+            Some(&wire([0.0; 3], [0.0, 0.0, 0.0, 2.0])),
+        )
+        .unwrap_err();
         assert_eq!(err.code(), tonic::Code::InvalidArgument);
-        assert!(err.message().starts_with("targets_in_base[2].rotation: quaternion norm is 2"), "{}", err.message());
-        let err = isometry("t", Some(&wire([f64::NAN, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]))).unwrap_err();
-        assert!(err.message().starts_with("t.translation: not finite"), "{}", err.message());
+        assert!(
+            err.message()
+                .starts_with("targets_in_base[2].rotation: quaternion norm is 2"),
+            "{}",
+            err.message()
+        );
+        let err =
+            isometry("t", Some(&wire([f64::NAN, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]))).unwrap_err();
+        assert!(
+            err.message().starts_with("t.translation: not finite"),
+            "{}",
+            err.message()
+        );
         let err = isometry("t", Some(&wire([0.0; 3], [f64::NAN, 0.0, 0.0, 1.0]))).unwrap_err();
-        assert!(err.message().starts_with("t.rotation: not finite"), "{}", err.message());
+        assert!(
+            err.message().starts_with("t.rotation: not finite"),
+            "{}",
+            err.message()
+        );
         let err = isometry("t", None).unwrap_err();
         assert_eq!(err.message(), "t: missing");
         let missing_rotation = pb::Pose {
             translation: Some(pb::Vector3::default()),
             rotation: None,
         };
-        assert!(isometry("t", Some(&missing_rotation)).unwrap_err().message().starts_with("t.rotation: missing"));
+        assert!(
+            isometry("t", Some(&missing_rotation))
+                .unwrap_err()
+                .message()
+                .starts_with("t.rotation: missing")
+        );
     }
 
     #[test]

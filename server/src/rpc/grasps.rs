@@ -4,7 +4,10 @@
 use std::sync::Arc;
 
 use graspd_grasp::{Constraints, Gripper, NmsParams, PlanParams, Ranking, SamplerParams};
-use graspd_perception::{Aabb, CameraIntrinsics, DepthEncoding, DepthImage, ImageMask, PerceptionError, PerceptionParams, Target};
+use graspd_perception::{
+    Aabb, CameraIntrinsics, DepthEncoding, DepthImage, ImageMask, PerceptionError,
+    PerceptionParams, Target,
+};
 use nalgebra::{Isometry3, Point3, Vector3};
 use tonic::Status;
 
@@ -28,8 +31,12 @@ fn perception_status(err: PerceptionError) -> Status {
 fn planning_status(err: PlanningError) -> Status {
     match err {
         PlanningError::Perception(err) => perception_status(err),
-        PlanningError::Plan(graspd_grasp::PlanError::Gripper(err)) => Status::invalid_argument(err.to_string()),
-        PlanningError::Plan(err @ graspd_grasp::PlanError::NoScorer) => Status::failed_precondition(err.to_string()),
+        PlanningError::Plan(graspd_grasp::PlanError::Gripper(err)) => {
+            Status::invalid_argument(err.to_string())
+        }
+        PlanningError::Plan(err @ graspd_grasp::PlanError::NoScorer) => {
+            Status::failed_precondition(err.to_string())
+        }
         PlanningError::Plan(err) => Status::internal(err.to_string()),
     }
 }
@@ -42,7 +49,10 @@ fn aabb(field: &str, b: &pb::Box3) -> Result<Aabb, Status> {
         }
         Ok(Point3::new(v.x as f32, v.y as f32, v.z as f32))
     };
-    let (lo, hi) = (corner("min", b.min.as_ref())?, corner("max", b.max.as_ref())?);
+    let (lo, hi) = (
+        corner("min", b.min.as_ref())?,
+        corner("max", b.max.as_ref())?,
+    );
     if lo.x > hi.x || lo.y > hi.y || lo.z > hi.z {
         return Err(invalid(field, "min must not exceed max on any axis"));
     }
@@ -50,26 +60,37 @@ fn aabb(field: &str, b: &pb::Box3) -> Result<Aabb, Status> {
 }
 
 fn or_default<T: PartialEq + Default + Copy>(value: T, default: T) -> T {
-    if value == T::default() { default } else { value }
+    if value == T::default() {
+        default
+    } else {
+        value
+    }
 }
 
 fn positive(field: &str, value: f64) -> Result<f64, Status> {
     if value.is_finite() && value >= 0.0 {
         Ok(value)
     } else {
-        Err(invalid(field, format!("{value} is not a non-negative number")))
+        Err(invalid(
+            field,
+            format!("{value} is not a non-negative number"),
+        ))
     }
 }
 
 fn gripper(request: &pb::PlanGraspsRequest) -> Result<Gripper, Status> {
     match &request.gripper {
         None => Ok(Gripper::franka_hand()),
-        Some(pb::plan_grasps_request::Gripper::GripperName(name)) => Gripper::builtin(name).ok_or_else(|| {
-            invalid(
-                "gripper_name",
-                format!("unknown gripper `{name}`; built-in: {}", Gripper::BUILTIN_NAMES.join(", ")),
-            )
-        }),
+        Some(pb::plan_grasps_request::Gripper::GripperName(name)) => Gripper::builtin(name)
+            .ok_or_else(|| {
+                invalid(
+                    "gripper_name",
+                    format!(
+                        "unknown gripper `{name}`; built-in: {}",
+                        Gripper::BUILTIN_NAMES.join(", ")
+                    ),
+                )
+            }),
         Some(pb::plan_grasps_request::Gripper::GripperGeometry(g)) => {
             let gripper = Gripper {
                 name: "custom".to_owned(),
@@ -80,27 +101,45 @@ fn gripper(request: &pb::PlanGraspsRequest) -> Result<Gripper, Status> {
                 finger_thickness: g.finger_thickness as f32,
                 palm_depth: g.palm_depth as f32,
                 palm_width: g.palm_width as f32,
-                palm_length: or_default(g.palm_length, g.max_width + 2.0 * g.finger_thickness) as f32,
+                palm_length: or_default(g.palm_length, g.max_width + 2.0 * g.finger_thickness)
+                    as f32,
                 flange_to_tcp: g.flange_to_tcp as f32,
                 tcp_to_fingertip: g.tcp_to_fingertip as f32,
             };
-            gripper.validate().map_err(|err| Status::invalid_argument(err.to_string()))?;
+            gripper
+                .validate()
+                .map_err(|err| Status::invalid_argument(err.to_string()))?;
             Ok(gripper)
         }
     }
 }
 
-fn perception_params(p: Option<&pb::PerceptionParams>, seed: u64) -> Result<PerceptionParams, Status> {
+fn perception_params(
+    p: Option<&pb::PerceptionParams>,
+    seed: u64,
+) -> Result<PerceptionParams, Status> {
     let defaults = PerceptionParams::default();
     let Some(p) = p else {
         return Ok(PerceptionParams { seed, ..defaults });
     };
     let params = PerceptionParams {
-        voxel_size: or_default(positive("perception.voxel_size", p.voxel_size)? as f32, defaults.voxel_size),
+        voxel_size: or_default(
+            positive("perception.voxel_size", p.voxel_size)? as f32,
+            defaults.voxel_size,
+        ),
         outlier_neighbours: or_default(p.outlier_neighbours as usize, defaults.outlier_neighbours),
-        outlier_std_ratio: or_default(positive("perception.outlier_std_ratio", p.outlier_std_ratio)? as f32, defaults.outlier_std_ratio),
-        plane_distance: or_default(positive("perception.plane_distance", p.plane_distance)? as f32, defaults.plane_distance),
-        cluster_tolerance: or_default(positive("perception.cluster_tolerance", p.cluster_tolerance)? as f32, defaults.cluster_tolerance),
+        outlier_std_ratio: or_default(
+            positive("perception.outlier_std_ratio", p.outlier_std_ratio)? as f32,
+            defaults.outlier_std_ratio,
+        ),
+        plane_distance: or_default(
+            positive("perception.plane_distance", p.plane_distance)? as f32,
+            defaults.plane_distance,
+        ),
+        cluster_tolerance: or_default(
+            positive("perception.cluster_tolerance", p.cluster_tolerance)? as f32,
+            defaults.cluster_tolerance,
+        ),
         min_cluster_points: or_default(p.min_cluster_points as usize, defaults.min_cluster_points),
         normal_neighbours: or_default(p.normal_neighbours as usize, defaults.normal_neighbours),
         seed,
@@ -112,11 +151,17 @@ fn perception_params(p: Option<&pb::PerceptionParams>, seed: u64) -> Result<Perc
 
 fn plan_params(request: &pb::PlanGraspsRequest, has_model: bool) -> Result<PlanParams, Status> {
     let defaults = SamplerParams::default();
-    let g = request.grasp.clone().unwrap_or_default();
+    let g = request.grasp.unwrap_or_default();
     if g.num_samples > MAX_SAMPLES {
-        return Err(invalid("grasp.num_samples", format!("{} is more than the {MAX_SAMPLES} allowed", g.num_samples)));
+        return Err(invalid(
+            "grasp.num_samples",
+            format!("{} is more than the {MAX_SAMPLES} allowed", g.num_samples),
+        ));
     }
-    let friction = or_default(positive("grasp.friction", g.friction)?, f64::from(defaults.friction));
+    let friction = or_default(
+        positive("grasp.friction", g.friction)?,
+        f64::from(defaults.friction),
+    );
     if friction > 2.0 {
         return Err(invalid("grasp.friction", format!("{friction} is above 2")));
     }
@@ -124,12 +169,21 @@ fn plan_params(request: &pb::PlanGraspsRequest, has_model: bool) -> Result<PlanP
         None => None,
         Some(v) => {
             let direction = Vector3::new(v.x, v.y, v.z);
-            let direction = direction
-                .try_normalize(1e-9)
-                .ok_or_else(|| invalid("grasp.approach_in_world", "must be a non-zero, finite direction"))?;
-            let angle = or_default(positive("grasp.max_approach_angle", g.max_approach_angle)?, 30_f64.to_radians());
+            let direction = direction.try_normalize(1e-9).ok_or_else(|| {
+                invalid(
+                    "grasp.approach_in_world",
+                    "must be a non-zero, finite direction",
+                )
+            })?;
+            let angle = or_default(
+                positive("grasp.max_approach_angle", g.max_approach_angle)?,
+                30_f64.to_radians(),
+            );
             if angle > std::f64::consts::PI {
-                return Err(invalid("grasp.max_approach_angle", format!("{angle} rad is more than π")));
+                return Err(invalid(
+                    "grasp.max_approach_angle",
+                    format!("{angle} rad is more than π"),
+                ));
             }
             Some((direction.cast::<f32>(), angle as f32))
         }
@@ -146,10 +200,21 @@ fn plan_params(request: &pb::PlanGraspsRequest, has_model: bool) -> Result<PlanP
         Ok(pb::Ranking::Auto | pb::Ranking::Analytic) => Ranking::Analytic,
         Ok(pb::Ranking::Learned) => Ranking::Learned,
         Ok(pb::Ranking::Random) => Ranking::Random,
-        Err(_) => return Err(invalid("ranking", format!("{} is not a Ranking", request.ranking))),
+        Err(_) => {
+            return Err(invalid(
+                "ranking",
+                format!("{} is not a Ranking", request.ranking),
+            ));
+        }
     };
     if request.max_grasps > MAX_GRASPS {
-        return Err(invalid("max_grasps", format!("{} is more than the {MAX_GRASPS} allowed", request.max_grasps)));
+        return Err(invalid(
+            "max_grasps",
+            format!(
+                "{} is more than the {MAX_GRASPS} allowed",
+                request.max_grasps
+            ),
+        ));
     }
     Ok(PlanParams {
         sampler: SamplerParams {
@@ -159,9 +224,15 @@ fn plan_params(request: &pb::PlanGraspsRequest, has_model: bool) -> Result<PlanP
             seed: request.seed,
             ..defaults
         },
-        constraints: Constraints { approach, workspace },
+        constraints: Constraints {
+            approach,
+            workspace,
+        },
         nms: NmsParams {
-            distance: or_default(positive("grasp.nms_distance", g.nms_distance)? as f32, nms.distance),
+            distance: or_default(
+                positive("grasp.nms_distance", g.nms_distance)? as f32,
+                nms.distance,
+            ),
             angle: or_default(positive("grasp.nms_angle", g.nms_angle)? as f32, nms.angle),
         },
         max_grasps: or_default(request.max_grasps, 10) as usize,
@@ -182,10 +253,19 @@ fn reach(registry: &RobotRegistry, r: Option<&pb::Reachability>) -> Result<Optio
     })?;
     Ok(Some(Reach {
         robot,
-        world_from_base: optional_isometry("reachability.world_from_base", r.world_from_base.as_ref())?
-            .unwrap_or_else(Isometry3::identity),
-        pregrasp_distance: or_default(positive("reachability.pregrasp_distance", r.pregrasp_distance)?, 0.10),
-        lift_distance: or_default(positive("reachability.lift_distance", r.lift_distance)?, 0.20),
+        world_from_base: optional_isometry(
+            "reachability.world_from_base",
+            r.world_from_base.as_ref(),
+        )?
+        .unwrap_or_else(Isometry3::identity),
+        pregrasp_distance: or_default(
+            positive("reachability.pregrasp_distance", r.pregrasp_distance)?,
+            0.10,
+        ),
+        lift_distance: or_default(
+            positive("reachability.lift_distance", r.lift_distance)?,
+            0.20,
+        ),
         waypoints_per_segment: or_default(r.waypoints_per_segment.min(100), 10) as usize,
     }))
 }
@@ -206,7 +286,11 @@ pub async fn plan_grasps(
         .as_ref()
         .map(|b| aabb("workspace_in_world", b))
         .transpose()?;
-    let perception = perception_params(request.perception.as_ref(), request.seed)?;
+    let mut perception = perception_params(request.perception.as_ref(), request.seed)?;
+    if request.world_from_camera.is_none() {
+        // Without the camera pose "up" is unknown: take the dominant plane at any tilt.
+        perception.plane_max_tilt = std::f32::consts::FRAC_PI_2;
+    }
     let plan = plan_params(&request, scorer.is_some())?;
     if plan.ranking == Ranking::Learned && scorer.is_none() {
         return Err(Status::failed_precondition(
@@ -221,7 +305,8 @@ pub async fn plan_grasps(
         let cloud = match &request.input {
             None => return Err(invalid("input", "missing: set point_cloud or depth_image")),
             Some(pb::plan_grasps_request::Input::PointCloud(cloud)) => {
-                graspd_perception::decode_point_cloud(&cloud.xyz, &cloud.rgb).map_err(perception_status)?
+                graspd_perception::decode_point_cloud(&cloud.xyz, &cloud.rgb)
+                    .map_err(perception_status)?
             }
             Some(pb::plan_grasps_request::Input::DepthImage(image)) => {
                 let k = image
@@ -230,7 +315,10 @@ pub async fn plan_grasps(
                     .ok_or_else(|| invalid("depth_image.intrinsics", "missing"))?;
                 let encoding = match pb::DepthEncoding::try_from(image.encoding) {
                     Ok(pb::DepthEncoding::Uint16) => DepthEncoding::Uint16 {
-                        depth_scale: or_default(image.depth_scale, graspd_perception::DEFAULT_DEPTH_SCALE),
+                        depth_scale: or_default(
+                            image.depth_scale,
+                            graspd_perception::DEFAULT_DEPTH_SCALE,
+                        ),
                     },
                     Ok(pb::DepthEncoding::Float32) => DepthEncoding::Float32,
                     _ => return Err(invalid("depth_image.encoding", "set UINT16 or FLOAT32")),
@@ -259,7 +347,9 @@ pub async fn plan_grasps(
                 height: mask.height,
                 data: &mask.data,
             })),
-            Some(pb::plan_grasps_request::Target::BoxInWorld(b)) => Some(Target::BoxInWorld(aabb("box_in_world", b)?)),
+            Some(pb::plan_grasps_request::Target::BoxInWorld(b)) => {
+                Some(Target::BoxInWorld(aabb("box_in_world", b)?))
+            }
         };
         planning::plan(
             PlanRequest {

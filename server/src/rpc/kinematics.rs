@@ -4,11 +4,16 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use graspd_kinematics::{Chain, IkError, ModelError, IkMode, IkOutcome, IkRequest, SolutionSet, Tolerance, UnreachableReason};
+use graspd_kinematics::{
+    Chain, IkError, IkMode, IkOutcome, IkRequest, ModelError, SolutionSet, Tolerance,
+    UnreachableReason,
+};
 use nalgebra::Isometry3;
 use tonic::Status;
 
-use super::convert::{isometry, joints_within_limits, optional_isometry, pose, robot_info, tolerance};
+use super::convert::{
+    isometry, joints_within_limits, optional_isometry, pose, robot_info, tolerance,
+};
 use super::pb;
 use super::status::invalid;
 use crate::robots::{RegistryError, Robot, RobotRegistry};
@@ -56,11 +61,17 @@ impl Drop for CancelOnDrop {
 }
 
 /// SolveIK.
-pub async fn solve_ik(registry: &RobotRegistry, request: pb::SolveIkRequest) -> Result<pb::SolveIkResponse, Status> {
+pub async fn solve_ik(
+    registry: &RobotRegistry,
+    request: pb::SolveIkRequest,
+) -> Result<pb::SolveIkResponse, Status> {
     let robot = robot(registry, &request.robot)?;
     let chain = chain_for(&robot, request.tip_from_tcp.as_ref())?;
     if request.targets_in_base.is_empty() {
-        return Err(invalid("targets_in_base", "empty: give at least one target pose"));
+        return Err(invalid(
+            "targets_in_base",
+            "empty: give at least one target pose",
+        ));
     }
     let targets = request
         .targets_in_base
@@ -77,7 +88,12 @@ pub async fn solve_ik(registry: &RobotRegistry, request: pb::SolveIkRequest) -> 
         Ok(pb::IkMode::Auto) => IkMode::Auto,
         Ok(pb::IkMode::Analytic) => IkMode::Analytic,
         Ok(pb::IkMode::Numerical) => IkMode::Numerical,
-        Err(_) => return Err(invalid("mode", format!("{} is not an IkMode", request.mode))),
+        Err(_) => {
+            return Err(invalid(
+                "mode",
+                format!("{} is not an IkMode", request.mode),
+            ));
+        }
     };
     if mode == IkMode::Analytic && !chain.is_ur_like() {
         return Err(Status::failed_precondition(format!(
@@ -93,7 +109,11 @@ pub async fn solve_ik(registry: &RobotRegistry, request: pb::SolveIkRequest) -> 
             SolutionSet::Best
         },
         tolerance: Tolerance {
-            position_m: tolerance("position_tolerance", request.position_tolerance, DEFAULT_TOLERANCE)?,
+            position_m: tolerance(
+                "position_tolerance",
+                request.position_tolerance,
+                DEFAULT_TOLERANCE,
+            )?,
             orientation_rad: tolerance(
                 "orientation_tolerance",
                 request.orientation_tolerance,
@@ -188,7 +208,9 @@ fn ik_result(outcome: Result<IkOutcome, IkError>) -> Result<pb::IkResult, Status
             })
         }
         Err(err @ (IkError::InvalidSeed(_) | IkError::InvalidTarget)) => Err(invalid("seed", err)),
-        Err(err @ IkError::NotAnalytic { .. }) => Err(Status::failed_precondition(format!("mode: {err}"))),
+        Err(err @ IkError::NotAnalytic { .. }) => {
+            Err(Status::failed_precondition(format!("mode: {err}")))
+        }
         Err(err) => Err(Status::internal(err.to_string())),
     }
 }
@@ -201,7 +223,10 @@ pub fn forward_kinematics(
     let robot = robot(registry, &request.robot)?;
     let chain = chain_for(&robot, request.tip_from_tcp.as_ref())?;
     if request.configurations.is_empty() {
-        return Err(invalid("configurations", "empty: give at least one joint configuration"));
+        return Err(invalid(
+            "configurations",
+            "empty: give at least one joint configuration",
+        ));
     }
     let link_names = chain.link_names();
     let results = request
@@ -209,7 +234,11 @@ pub fn forward_kinematics(
         .iter()
         .enumerate()
         .map(|(i, configuration)| {
-            let q = joints_within_limits(&format!("configurations[{i}].positions"), &chain, &configuration.positions)?;
+            let q = joints_within_limits(
+                &format!("configurations[{i}].positions"),
+                &chain,
+                &configuration.positions,
+            )?;
             let links = if request.all_links {
                 link_names
                     .iter()
@@ -246,13 +275,20 @@ pub fn register_robot(
             return Err(invalid(field, "missing"));
         }
     }
-    let chain = Chain::from_urdf(&request.urdf, &request.base_link, &request.tip_link).map_err(|err| match err {
-        // These name their field already (`urdf: …`, `tip_link: …`).
-        ModelError::UrdfParse { .. } | ModelError::MissingLink { .. } => Status::invalid_argument(err.to_string()),
-        other => invalid("urdf", other),
-    })?;
+    let chain =
+        Chain::from_urdf(&request.urdf, &request.base_link, &request.tip_link).map_err(|err| {
+            match err {
+                // These name their field already (`urdf: …`, `tip_link: …`).
+                ModelError::UrdfParse { .. } | ModelError::MissingLink { .. } => {
+                    Status::invalid_argument(err.to_string())
+                }
+                other => invalid("urdf", other),
+            }
+        })?;
     let chain = match optional_isometry("tip_from_tcp", request.tip_from_tcp.as_ref())? {
-        Some(tcp) => chain.with_tip_from_tcp(tcp).map_err(|err| invalid("tip_from_tcp", err))?,
+        Some(tcp) => chain
+            .with_tip_from_tcp(tcp)
+            .map_err(|err| invalid("tip_from_tcp", err))?,
         None => chain,
     };
     let robot = registry
@@ -271,6 +307,10 @@ pub fn register_robot(
 /// ListRobots.
 pub fn list_robots(registry: &RobotRegistry) -> pb::ListRobotsResponse {
     pb::ListRobotsResponse {
-        robots: registry.all().iter().map(|robot| robot_info(robot)).collect(),
+        robots: registry
+            .all()
+            .iter()
+            .map(|robot| robot_info(robot))
+            .collect(),
     }
 }

@@ -16,7 +16,13 @@ use crate::learned::{self, ModelKind, ModelRegistry};
 use crate::robots::RobotRegistry;
 
 /// The generated protobuf and gRPC code of package `graspd.v1`.
-#[allow(missing_docs, clippy::all, clippy::pedantic, clippy::unwrap_used, clippy::expect_used)]
+#[allow(
+    missing_docs,
+    clippy::all,
+    clippy::pedantic,
+    clippy::unwrap_used,
+    clippy::expect_used
+)]
 pub mod pb {
     tonic::include_proto!("graspd.v1");
 

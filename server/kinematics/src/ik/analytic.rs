@@ -18,16 +18,25 @@ struct Frame {
 
 impl Frame {
     fn from_isometry(iso: &Isometry3<f64>) -> Self {
-        Self { r: *iso.rotation.to_rotation_matrix().matrix(), p: iso.translation.vector }
+        Self {
+            r: *iso.rotation.to_rotation_matrix().matrix(),
+            p: iso.translation.vector,
+        }
     }
     #[inline(always)]
     fn mul(&self, other: &Frame) -> Frame {
-        Frame { r: self.r * other.r, p: self.r * other.p + self.p }
+        Frame {
+            r: self.r * other.r,
+            p: self.r * other.p + self.p,
+        }
     }
     #[inline]
     fn inverse(&self) -> Frame {
         let rt = self.r.transpose();
-        Frame { r: rt, p: -(rt * self.p) }
+        Frame {
+            r: rt,
+            p: -(rt * self.p),
+        }
     }
     /// Standard DH transform `Rz(θ)·Tz(d)·Tx(a)·Rx(α)` from cos/sin of θ and α.
     #[inline]
@@ -88,13 +97,35 @@ pub(crate) struct Candidate {
 /// θ6 offsets tried at the wrist singularity: the hint first, then ±π/8 steps away from it.
 const SINGULAR_THETA6_STEPS: [f64; 16] = {
     let e = std::f64::consts::PI / 8.0;
-    [0.0, e, -e, 2.0 * e, -2.0 * e, 3.0 * e, -3.0 * e, 4.0 * e, -4.0 * e, 5.0 * e, -5.0 * e, 6.0 * e, -6.0 * e, 7.0 * e, -7.0 * e, 8.0 * e]
+    [
+        0.0,
+        e,
+        -e,
+        2.0 * e,
+        -2.0 * e,
+        3.0 * e,
+        -3.0 * e,
+        4.0 * e,
+        -4.0 * e,
+        5.0 * e,
+        -5.0 * e,
+        6.0 * e,
+        -6.0 * e,
+        7.0 * e,
+        -7.0 * e,
+        8.0 * e,
+    ]
 };
 
 /// Geometric tolerance used to recognise parallel/perpendicular/intersecting axes.
 const GEOMETRY_TOL: f64 = 1e-7;
 
-fn closest_points(pa: &Vector3<f64>, ua: &Vector3<f64>, pb: &Vector3<f64>, ub: &Vector3<f64>) -> Option<(Vector3<f64>, Vector3<f64>)> {
+fn closest_points(
+    pa: &Vector3<f64>,
+    ua: &Vector3<f64>,
+    pb: &Vector3<f64>,
+    ub: &Vector3<f64>,
+) -> Option<(Vector3<f64>, Vector3<f64>)> {
     let w = pa - pb;
     let b = ua.dot(ub);
     let denom = 1.0 - b * b;
@@ -120,13 +151,21 @@ impl UrGeometry {
             return None;
         }
         let axes = chain.axes_at_zero();
-        let [(u0, p0), (u1, p1), (u2, p2), (u3, p3), (u4, p4), (u5, p5)] = <[_; 6]>::try_from(axes).ok()?;
+        let [(u0, p0), (u1, p1), (u2, p2), (u3, p3), (u4, p4), (u5, p5)] =
+            <[_; 6]>::try_from(axes).ok()?;
         let parallel = |a: &Vector3<f64>, b: &Vector3<f64>| a.cross(b).norm() < GEOMETRY_TOL;
         let perpendicular = |a: &Vector3<f64>, b: &Vector3<f64>| a.dot(b).abs() < GEOMETRY_TOL;
-        if !(parallel(&u1, &u2) && parallel(&u1, &u3) && perpendicular(&u0, &u1) && perpendicular(&u3, &u4) && perpendicular(&u4, &u5)) {
+        if !(parallel(&u1, &u2)
+            && parallel(&u1, &u3)
+            && perpendicular(&u0, &u1)
+            && perpendicular(&u3, &u4)
+            && perpendicular(&u4, &u5))
+        {
             return None;
         }
-        let sign = |u: &Vector3<f64>, reference: &Vector3<f64>| if u.dot(reference) >= 0.0 { 1.0 } else { -1.0 };
+        let sign = |u: &Vector3<f64>, reference: &Vector3<f64>| {
+            if u.dot(reference) >= 0.0 { 1.0 } else { -1.0 }
+        };
         let signs = [1.0, 1.0, sign(&u2, &u1), sign(&u3, &u1), 1.0, 1.0];
         let z0 = u0;
         let z1 = u1;
@@ -134,11 +173,13 @@ impl UrGeometry {
         let z3 = u3 * signs[3];
         let z4 = u4;
         let z5 = u5;
-        let intersect = |pa: &Vector3<f64>, ua: &Vector3<f64>, pb: &Vector3<f64>, ub: &Vector3<f64>| {
-            let (a, b) = closest_points(pa, ua, pb, ub)?;
-            ((a - b).norm() < GEOMETRY_TOL).then_some(0.5 * (a + b))
-        };
-        let project = |point: &Vector3<f64>, p: &Vector3<f64>, u: &Vector3<f64>| p + u * (point - p).dot(u);
+        let intersect =
+            |pa: &Vector3<f64>, ua: &Vector3<f64>, pb: &Vector3<f64>, ub: &Vector3<f64>| {
+                let (a, b) = closest_points(pa, ua, pb, ub)?;
+                ((a - b).norm() < GEOMETRY_TOL).then_some(0.5 * (a + b))
+            };
+        let project =
+            |point: &Vector3<f64>, p: &Vector3<f64>, u: &Vector3<f64>| p + u * (point - p).dot(u);
         // Frame 1: at the intersection of the first two axes.
         let o1 = intersect(&p0, &z0, &p1, &z1)?;
         let x1 = z0.cross(&z1).normalize();
@@ -183,9 +224,14 @@ impl UrGeometry {
         };
         let base_from_dh0 = frame(x0, z0, o0);
         let base_from_dh6 = frame(x6, z5, o6);
-        let dh6_from_tcp = base_from_dh6.inverse().mul(&Frame::from_isometry(&base_from_tcp0));
+        let dh6_from_tcp = base_from_dh6
+            .inverse()
+            .mul(&Frame::from_isometry(&base_from_tcp0));
         // Re-orthonormalise (numerical noise from the constructed axes).
-        let dh6_from_tcp = Frame { r: *Rotation3::from_matrix(&dh6_from_tcp.r).matrix(), p: dh6_from_tcp.p };
+        let dh6_from_tcp = Frame {
+            r: *Rotation3::from_matrix(&dh6_from_tcp.r).matrix(),
+            p: dh6_from_tcp.p,
+        };
         let mut geometry = Self {
             d1,
             a2,
@@ -224,7 +270,11 @@ impl UrGeometry {
     /// `base_from_tcp` by the DH model (the chain's FK, computed in closed form).
     fn fk(&self, q: &[f64; 6]) -> Frame {
         let mut theta = [0.0; 6];
-        for ((t, (s, o)), v) in theta.iter_mut().zip(self.signs.iter().zip(&self.offsets)).zip(q) {
+        for ((t, (s, o)), v) in theta
+            .iter_mut()
+            .zip(self.signs.iter().zip(&self.offsets))
+            .zip(q)
+        {
             *t = s * v + o;
         }
         let cs = theta.map(f64::sin_cos);
@@ -248,7 +298,12 @@ impl UrGeometry {
     /// values. `theta6_hint` is used at the wrist singularity (sin θ5 = 0). Sines and cosines
     /// come from the geometry (angle sums, square roots) rather than from the angles, so each
     /// solution costs a few `atan2` and no `sin_cos`.
-    pub(crate) fn solve_theta(&self, base_from_tcp: &Isometry3<f64>, theta6_hint: f64, out: &mut smallvec::SmallVec<[Candidate; 8]>) {
+    pub(crate) fn solve_theta(
+        &self,
+        base_from_tcp: &Isometry3<f64>,
+        theta6_hint: f64,
+        out: &mut smallvec::SmallVec<[Candidate; 8]>,
+    ) {
         out.clear();
         let target = Frame::from_isometry(base_from_tcp);
         let t06 = self.dh0_from_base.mul(&target).mul(&self.tcp_from_dh6);
@@ -271,8 +326,16 @@ impl UrGeometry {
         let c_psi = (1.0 - s_psi * s_psi).max(0.0).sqrt();
         let psi = atan2(s_psi, c_psi);
         let shoulders = [
-            (phi + psi, s_phi * c_psi + c_phi * s_psi, c_phi * c_psi - s_phi * s_psi),
-            (phi + PI - psi, -(s_phi * c_psi - c_phi * s_psi), -(c_phi * c_psi + s_phi * s_psi)),
+            (
+                phi + psi,
+                s_phi * c_psi + c_phi * s_psi,
+                c_phi * c_psi - s_phi * s_psi,
+            ),
+            (
+                phi + PI - psi,
+                -(s_phi * c_psi - c_phi * s_psi),
+                -(c_phi * c_psi + s_phi * s_psi),
+            ),
         ];
         let shoulder_count = if c_psi < 1e-15 { 1 } else { 2 };
         for &(theta1, s1, c1) in shoulders.iter().take(shoulder_count) {
@@ -287,12 +350,19 @@ impl UrGeometry {
             let wrist_count = if s5_abs < 1e-15 { 1 } else { 2 };
             let n_z1 = n.x * s1 - n.y * c1;
             let o_z1 = o.x * s1 - o.y * c1;
-            for &(theta5, s5) in [(acos5, s5_abs), (-acos5, -s5_abs)].iter().take(wrist_count) {
+            for &(theta5, s5) in [(acos5, s5_abs), (-acos5, -s5_abs)]
+                .iter()
+                .take(wrist_count)
+            {
                 // At the wrist singularity (sin θ5 = 0) the last axis is parallel to joints 2–4
                 // and θ6 is free: try the hint, then values stepping away from it, until the
                 // planar arm can reach.
                 let singular = s5.abs() < 1e-7;
-                let tries = if singular { SINGULAR_THETA6_STEPS.len() } else { 1 };
+                let tries = if singular {
+                    SINGULAR_THETA6_STEPS.len()
+                } else {
+                    1
+                };
                 let mut reachable = None;
                 for step in SINGULAR_THETA6_STEPS.iter().take(tries) {
                     let (theta6, s6, c6) = if singular {
@@ -306,7 +376,17 @@ impl UrGeometry {
                     };
                     // T46 = Rz(θ5)·Tz(d5)·Rx(−π/2)·Rz(θ6)·Tz(d6), in closed form.
                     let t46 = Frame {
-                        r: Matrix3::new(c5 * c6, -c5 * s6, -s5, s5 * c6, -s5 * s6, c5, -s6, -c6, 0.0),
+                        r: Matrix3::new(
+                            c5 * c6,
+                            -c5 * s6,
+                            -s5,
+                            s5 * c6,
+                            -s5 * s6,
+                            c5,
+                            -s6,
+                            -c6,
+                            0.0,
+                        ),
                         p: Vector3::new(-s5 * d6, c5 * d6, d5),
                     };
                     let t14 = t16.mul(&t46.inverse());
@@ -317,7 +397,9 @@ impl UrGeometry {
                         break;
                     }
                 }
-                let Some((theta6, s6, c6, t46, t14, c3)) = reachable else { continue };
+                let Some((theta6, s6, c6, t46, t14, c3)) = reachable else {
+                    continue;
+                };
                 let tcp_in_4 = t46.r * self.dh6_from_tcp.p + t46.p;
                 let tcp_target_in_1 = t14.r * tcp_in_4 + t14.p;
                 let (x, y) = (t14.p.x, t14.p.y);
@@ -329,11 +411,22 @@ impl UrGeometry {
                 let (cb, sb) = (x / rho, y / rho);
                 let h234 = (t14.r.m21 * t14.r.m21 + t14.r.m11 * t14.r.m11).sqrt();
                 let theta234 = atan2(t14.r.m21, t14.r.m11);
-                let (s234, c234) = if h234 > 0.0 { (t14.r.m21 / h234, t14.r.m11 / h234) } else { (0.0, 1.0) };
-                for &(theta3, s3) in [(acos3, s3_abs), (-acos3, -s3_abs)].iter().take(elbow_count) {
+                let (s234, c234) = if h234 > 0.0 {
+                    (t14.r.m21 / h234, t14.r.m11 / h234)
+                } else {
+                    (0.0, 1.0)
+                };
+                for &(theta3, s3) in [(acos3, s3_abs), (-acos3, -s3_abs)]
+                    .iter()
+                    .take(elbow_count)
+                {
                     let (kx, ky) = (a2 + a3 * c3, a3 * s3);
                     let hk = (kx * kx + ky * ky).sqrt();
-                    let (ck, sk) = if hk > 0.0 { (kx / hk, ky / hk) } else { (1.0, 0.0) };
+                    let (ck, sk) = if hk > 0.0 {
+                        (kx / hk, ky / hk)
+                    } else {
+                        (1.0, 0.0)
+                    };
                     // θ2 = atan2(y, x) − atan2(ky, kx), as one atan2 of the rotated vector.
                     let (c2, s2) = (cb * ck + sb * sk, sb * ck - cb * sk);
                     let theta2 = atan2(s2, c2);
@@ -366,7 +459,11 @@ impl UrGeometry {
         let (c23, s23) = (c2 * c3 - s2 * s3, s2 * c3 + c2 * s3);
         // Rz(θ234) · Rx(π/2)
         let r14 = Matrix3::new(c234, 0.0, s234, s234, 0.0, -c234, 0.0, 1.0, 0.0);
-        let p14 = Vector3::new(self.a2 * c2 + self.a3 * c23, self.a2 * s2 + self.a3 * s23, self.d4);
+        let p14 = Vector3::new(
+            self.a2 * c2 + self.a3 * c23,
+            self.a2 * s2 + self.a3 * s23,
+            self.d4,
+        );
         let dp = (r14 * c.tcp_in_4 + p14 - c.tcp_target_in_1).norm();
         // ‖A − B‖_F = 2√2 · sin(θ/2) for rotations A, B at angle θ.
         let frobenius = (r14 - c.t14.r).norm();
@@ -415,7 +512,11 @@ fn frame_error(a: &Frame, b: &Frame) -> (f64, f64) {
     let cos = 0.5 * (m.m11 + m.m22 + m.m33 - 1.0);
     let sin = sin_vec.norm();
     // Small angles (the usual case when verifying): asin(s) ≈ s + s³/6, exact to 1e-13 here.
-    let angle = if cos > 0.0 && sin < 1e-3 { sin + sin * sin * sin / 6.0 } else { sin.atan2(cos) };
+    let angle = if cos > 0.0 && sin < 1e-3 {
+        sin + sin * sin * sin / 6.0
+    } else {
+        sin.atan2(cos)
+    };
     (dp, angle)
 }
 
@@ -424,7 +525,10 @@ fn frame_error(a: &Frame, b: &Frame) -> (f64, f64) {
 #[inline(always)]
 fn atan_unit(s: f64) -> f64 {
     // Coefficients of t⁰ … t¹⁸, t = s²: atan(s) = s + s·t·Σ kᵢ tⁱ.
-    #[allow(clippy::excessive_precision, reason = "the published coefficients, kept verbatim")]
+    #[allow(
+        clippy::excessive_precision,
+        reason = "the published coefficients, kept verbatim"
+    )]
     const K: [f64; 19] = [
         -0.333333333333311110369124,
         0.199999999996591265594148,
@@ -446,7 +550,27 @@ fn atan_unit(s: f64) -> f64 {
         0.000209850076645816976906797,
         -1.88796008463073496563746e-05,
     ];
-    let [k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13, k14, k15, k16, k17, k18] = K;
+    let [
+        k0,
+        k1,
+        k2,
+        k3,
+        k4,
+        k5,
+        k6,
+        k7,
+        k8,
+        k9,
+        k10,
+        k11,
+        k12,
+        k13,
+        k14,
+        k15,
+        k16,
+        k17,
+        k18,
+    ] = K;
     // Estrin's scheme: the same polynomial as Horner's, with a shorter dependency chain.
     let t = s * s;
     let t2 = t * t;
@@ -506,7 +630,12 @@ pub(crate) fn round_fast(x: f64) -> f64 {
 
 /// One Gauss–Newton step (lightly damped, so it stays finite at a singularity) on a 6-DoF chain
 /// toward `target`; returns false if no step could be formed.
-pub(crate) fn newton_step(chain: &Chain, q: &mut [f64], target: &Isometry3<f64>, jacobian: &mut Matrix6xX<f64>) -> bool {
+pub(crate) fn newton_step(
+    chain: &Chain,
+    q: &mut [f64],
+    target: &Isometry3<f64>,
+    jacobian: &mut Matrix6xX<f64>,
+) -> bool {
     let current = chain.fk_jacobian_into(q, jacobian);
     let error = crate::ik::numeric::pose_error_vector(&current, target);
     let jjt: nalgebra::Matrix6<f64> = &*jacobian * jacobian.transpose();
@@ -532,12 +661,22 @@ mod tests {
         let mut worst: f64 = 0.0;
         for i in 0..200_000 {
             let scale = [1.0, 1e-3, 1e-9, 1e6][i % 4];
-            let (y, x): (f64, f64) = (rng.random_range(-1.0..1.0) * scale, rng.random_range(-1.0..1.0));
+            let (y, x): (f64, f64) = (
+                rng.random_range(-1.0..1.0) * scale,
+                rng.random_range(-1.0..1.0),
+            );
             worst = worst.max((atan2(y, x) - y.atan2(x)).abs());
             worst = worst.max((atan2(x, y) - x.atan2(y)).abs());
         }
         assert!(worst < 1e-15, "worst {worst:e}");
-        for (y, x) in [(0.0, 0.0), (0.0, -1.0), (-0.0, -1.0), (1.0, 0.0), (f64::INFINITY, 1.0), (f64::NAN, 1.0)] {
+        for (y, x) in [
+            (0.0, 0.0),
+            (0.0, -1.0),
+            (-0.0, -1.0),
+            (1.0, 0.0),
+            (f64::INFINITY, 1.0),
+            (f64::NAN, 1.0),
+        ] {
             let (a, b) = (atan2(y, x), y.atan2(x));
             assert!(a == b || (a.is_nan() && b.is_nan()), "{y} {x}: {a} vs {b}");
         }

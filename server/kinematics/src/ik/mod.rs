@@ -50,7 +50,10 @@ pub struct Tolerance {
 
 impl Default for Tolerance {
     fn default() -> Self {
-        Self { position_m: 1e-6, orientation_rad: 1e-6 }
+        Self {
+            position_m: 1e-6,
+            orientation_rad: 1e-6,
+        }
     }
 }
 
@@ -91,7 +94,10 @@ impl IkRequest {
     fn checked_seed(&self, chain: &Chain) -> Result<Option<&JointVector>, IkError> {
         match &self.seed {
             Some(seed) if seed.len() != chain.dof() => {
-                Err(IkError::InvalidSeed(JointError::WrongLength { expected: chain.dof(), got: seed.len() }))
+                Err(IkError::InvalidSeed(JointError::WrongLength {
+                    expected: chain.dof(),
+                    got: seed.len(),
+                }))
             }
             other => Ok(other.as_ref()),
         }
@@ -192,7 +198,9 @@ pub enum IkError {
     #[error("target: pose is not finite")]
     InvalidTarget,
     /// ANALYTIC was asked for a chain without UR-family geometry.
-    #[error("analytic IK needs UR-family geometry (6 revolute joints, three parallel middle axes, intersecting wrist axes); this chain has {dof} joints and does not match")]
+    #[error(
+        "analytic IK needs UR-family geometry (6 revolute joints, three parallel middle axes, intersecting wrist axes); this chain has {dof} joints and does not match"
+    )]
     NotAnalytic {
         /// The chain's DoF.
         dof: usize,
@@ -206,7 +214,12 @@ pub enum IkError {
 /// solutions.
 pub trait InverseKinematicsSolver {
     /// Solves one target.
-    fn solve(&self, chain: &Chain, base_from_target: &Isometry3<f64>, request: &IkRequest) -> Result<IkOutcome, IkError>;
+    fn solve(
+        &self,
+        chain: &Chain,
+        base_from_target: &Isometry3<f64>,
+        request: &IkRequest,
+    ) -> Result<IkOutcome, IkError>;
 }
 
 /// The closed-form UR-family solver (see [`analytic`]).
@@ -232,12 +245,20 @@ pub struct AnalyticSolver {
 
 impl Default for AnalyticSolver {
     fn default() -> Self {
-        Self { polish_iterations: 4, duplicate_tol: 1e-9 }
+        Self {
+            polish_iterations: 4,
+            duplicate_tol: 1e-9,
+        }
     }
 }
 
 impl InverseKinematicsSolver for AnalyticSolver {
-    fn solve(&self, chain: &Chain, base_from_target: &Isometry3<f64>, request: &IkRequest) -> Result<IkOutcome, IkError> {
+    fn solve(
+        &self,
+        chain: &Chain,
+        base_from_target: &Isometry3<f64>,
+        request: &IkRequest,
+    ) -> Result<IkOutcome, IkError> {
         let start = Instant::now();
         let Some(geometry) = chain.ur_geometry() else {
             return Err(IkError::NotAnalytic { dof: chain.dof() });
@@ -245,16 +266,30 @@ impl InverseKinematicsSolver for AnalyticSolver {
         let seed = request.checked_seed(chain)?;
         let mut reference = [0.0; 6];
         match seed {
-            Some(s) => reference.iter_mut().zip(s.as_slice()).for_each(|(r, v)| *r = *v),
-            None => reference.iter_mut().zip(chain.joints()).for_each(|(r, j)| *r = j.limits.mid()),
+            Some(s) => reference
+                .iter_mut()
+                .zip(s.as_slice())
+                .for_each(|(r, v)| *r = *v),
+            None => reference
+                .iter_mut()
+                .zip(chain.joints())
+                .for_each(|(r, j)| *r = j.limits.mid()),
         }
         let tol = request.tolerance;
         let mut thetas: SmallVec<[analytic::Candidate; 8]> = SmallVec::new();
-        geometry.solve_theta(base_from_target, geometry.q6_to_theta6(reference[5]), &mut thetas);
+        geometry.solve_theta(
+            base_from_target,
+            geometry.q6_to_theta6(reference[5]),
+            &mut thetas,
+        );
         // The closed-form FK stands in for the chain's when its disagreement is negligible
         // against the tolerance; the reported residuals then include that disagreement.
         let fast_residual = geometry.model_error < 1e-3 * tol.position_m.min(tol.orientation_rad);
-        let model_error = if fast_residual { geometry.model_error } else { 0.0 };
+        let model_error = if fast_residual {
+            geometry.model_error
+        } else {
+            0.0
+        };
         let mut solutions: SmallVec<[([f64; 6], f64, f64); 8]> = SmallVec::new();
         let mut any_in_limits = false;
         let mut best_residual = (f64::INFINITY, f64::INFINITY, None::<[f64; 6]>);
@@ -264,7 +299,8 @@ impl InverseKinematicsSolver for AnalyticSolver {
             let mut q = geometry.theta_to_q(&candidate.theta);
             // Into limits, the 2π variant nearest the reference.
             for ((v, joint), r) in q.iter_mut().zip(chain.joints()).zip(&reference) {
-                let Some(wrapped) = nearest_variant(*v, *r, joint.limits.lower, joint.limits.upper) else {
+                let Some(wrapped) = nearest_variant(*v, *r, joint.limits.lower, joint.limits.upper)
+                else {
                     continue 'candidates;
                 };
                 *v = wrapped;
@@ -286,7 +322,9 @@ impl InverseKinematicsSolver for AnalyticSolver {
                 residual(&q)
             };
             let mut polish = 0;
-            while (dp > tol.position_m || dr > tol.orientation_rad) && polish < self.polish_iterations {
+            while (dp > tol.position_m || dr > tol.orientation_rad)
+                && polish < self.polish_iterations
+            {
                 let jac = jacobian.get_or_insert_with(|| Matrix6xX::zeros(6));
                 if !analytic::newton_step(chain, &mut q, base_from_target, jac) {
                     break;
@@ -298,11 +336,17 @@ impl InverseKinematicsSolver for AnalyticSolver {
             if dp.max(dr) < best_residual.0.max(best_residual.1) {
                 best_residual = (dp, dr, Some(q));
             }
-            if dp > tol.position_m || dr > tol.orientation_rad || (polish > 0 && !chain.within_limits(&q, 0.0)) {
+            if dp > tol.position_m
+                || dr > tol.orientation_rad
+                || (polish > 0 && !chain.within_limits(&q, 0.0))
+            {
                 continue;
             }
             let duplicate = solutions.iter().any(|(other, _, _)| {
-                other.iter().zip(&q).all(|(a, b)| (a - b).abs() < self.duplicate_tol)
+                other
+                    .iter()
+                    .zip(&q)
+                    .all(|(a, b)| (a - b).abs() < self.duplicate_tol)
             });
             if !duplicate {
                 solutions.push((q, dp, dr));
@@ -327,8 +371,17 @@ impl InverseKinematicsSolver for AnalyticSolver {
                 elapsed: start.elapsed(),
             })));
         }
-        let distance = |q: &[f64; 6]| q.iter().zip(&reference).map(|(a, b)| (a - b) * (a - b)).sum::<f64>();
-        let mut keyed: SmallVec<[(f64, usize); 8]> = solutions.iter().enumerate().map(|(i, s)| (distance(&s.0), i)).collect();
+        let distance = |q: &[f64; 6]| {
+            q.iter()
+                .zip(&reference)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+        };
+        let mut keyed: SmallVec<[(f64, usize); 8]> = solutions
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (distance(&s.0), i))
+            .collect();
         keyed.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
         if request.solutions == SolutionSet::Best {
             keyed.truncate(1);
@@ -392,15 +445,26 @@ fn nearest_variant(value: f64, reference: f64, lower: f64, upper: f64) -> Option
 /// assert!(matches!(solve(&chain, &far, &IkRequest::default()), Err(IkError::Unreachable(_))));
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
-pub fn solve(chain: &Chain, base_from_target: &Isometry3<f64>, request: &IkRequest) -> Result<IkOutcome, IkError> {
-    let finite = base_from_target.translation.vector.iter().chain(base_from_target.rotation.coords.iter()).all(|v| v.is_finite());
+pub fn solve(
+    chain: &Chain,
+    base_from_target: &Isometry3<f64>,
+    request: &IkRequest,
+) -> Result<IkOutcome, IkError> {
+    let finite = base_from_target
+        .translation
+        .vector
+        .iter()
+        .chain(base_from_target.rotation.coords.iter())
+        .all(|v| v.is_finite());
     if !finite {
         return Err(IkError::InvalidTarget);
     }
     match request.mode {
         IkMode::Analytic => AnalyticSolver::default().solve(chain, base_from_target, request),
         IkMode::Numerical => NumericalSolver::default().solve(chain, base_from_target, request),
-        IkMode::Auto if chain.is_ur_like() => AnalyticSolver::default().solve(chain, base_from_target, request),
+        IkMode::Auto if chain.is_ur_like() => {
+            AnalyticSolver::default().solve(chain, base_from_target, request)
+        }
         IkMode::Auto => NumericalSolver::default().solve(chain, base_from_target, request),
     }
 }

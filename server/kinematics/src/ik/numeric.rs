@@ -9,8 +9,11 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::chain::Chain;
-use crate::ik::{IkError, IkOutcome, IkRequest, IkSolution, InverseKinematicsSolver, SolverKind, Unreachable, UnreachableReason};
 use crate::chain::JointVector;
+use crate::ik::{
+    IkError, IkOutcome, IkRequest, IkSolution, InverseKinematicsSolver, SolverKind, Unreachable,
+    UnreachableReason,
+};
 
 /// The 6-vector from `current` to `target`: position difference (m) then rotation vector (rad),
 /// both in the base frame.
@@ -23,7 +26,11 @@ pub fn pose_error_vector(current: &Isometry3<f64>, target: &Isometry3<f64>) -> V
         w = -w;
     }
     let s = v.norm();
-    let rot = if s > 1e-300 { v * (2.0 * s.atan2(w) / s) } else { v * 2.0 };
+    let rot = if s > 1e-300 {
+        v * (2.0 * s.atan2(w) / s)
+    } else {
+        v * 2.0
+    };
     Vector6::new(dp.x, dp.y, dp.z, rot.x, rot.y, rot.z)
 }
 
@@ -157,7 +164,12 @@ impl NumericalSolver {
 }
 
 impl InverseKinematicsSolver for NumericalSolver {
-    fn solve(&self, chain: &Chain, base_from_target: &Isometry3<f64>, request: &IkRequest) -> Result<IkOutcome, IkError> {
+    fn solve(
+        &self,
+        chain: &Chain,
+        base_from_target: &Isometry3<f64>,
+        request: &IkRequest,
+    ) -> Result<IkOutcome, IkError> {
         let start = Instant::now();
         let seed = request.checked_seed(chain)?;
         let n = chain.dof();
@@ -172,7 +184,10 @@ impl InverseKinematicsSolver for NumericalSolver {
             })
             .collect();
         let weights = self.weights();
-        let mut ws = Workspace { jacobian: Matrix6xX::zeros(n), weighted: Matrix6xX::zeros(n) };
+        let mut ws = Workspace {
+            jacobian: Matrix6xX::zeros(n),
+            weighted: Matrix6xX::zeros(n),
+        };
         let mut rng = ChaCha8Rng::seed_from_u64(request.rng_seed);
         let mut q: Vec<f64> = seed.map_or_else(|| mid.clone(), |s| s.as_slice().to_vec());
         let mut trial = vec![0.0; n];
@@ -218,7 +233,11 @@ impl InverseKinematicsSolver for NumericalSolver {
                 if pos_err <= tol.position_m && rot_err <= tol.orientation_rad {
                     let joints = JointVector::from_trusted(q.clone());
                     return Ok(IkOutcome {
-                        solutions: vec![IkSolution { joints, position_error_m: pos_err, orientation_error_rad: rot_err }],
+                        solutions: vec![IkSolution {
+                            joints,
+                            position_error_m: pos_err,
+                            orientation_error_rad: rot_err,
+                        }],
                         solver: SolverKind::Numerical,
                         iterations: total_iterations,
                         restarts,
@@ -234,7 +253,12 @@ impl InverseKinematicsSolver for NumericalSolver {
                 // Jacobian column dropped) and the step recomputed: an active set on the limits.
                 for _ in 0..=n {
                     if need_decomposition {
-                        for ((mut col, jcol), free) in ws.weighted.column_iter_mut().zip(ws.jacobian.column_iter()).zip(&free) {
+                        for ((mut col, jcol), free) in ws
+                            .weighted
+                            .column_iter_mut()
+                            .zip(ws.jacobian.column_iter())
+                            .zip(&free)
+                        {
                             if *free {
                                 col.copy_from(&jcol.component_mul(&weights));
                             } else {
@@ -248,14 +272,26 @@ impl InverseKinematicsSolver for NumericalSolver {
                         });
                         need_decomposition = false;
                     }
-                    let Some(decomposition) = decomposed.as_ref() else { break };
+                    let Some(decomposition) = decomposed.as_ref() else {
+                        break;
+                    };
                     let y = decomposition.damped_solve(&error.component_mul(&weights), lambda);
                     step.gemv_tr(1.0, &ws.weighted, &y, 0.0);
                     // Null-space posture term toward mid-limits, while far from the goal.
-                    if use_null_space && n > 6 && self.null_space_gain > 0.0 && (pos_err > 1e-4 || rot_err > 1e-4) {
+                    if use_null_space
+                        && n > 6
+                        && self.null_space_gain > 0.0
+                        && (pos_err > 1e-4 || rot_err > 1e-4)
+                    {
                         let mut z = DVector::<f64>::zeros(n);
-                        for (((zi, (qi, mi)), si), f) in z.iter_mut().zip(q.iter().zip(&mid)).zip(&spans).zip(&free) {
-                            *zi = if *f { self.null_space_gain * (mi - qi) / si } else { 0.0 };
+                        for (((zi, (qi, mi)), si), f) in
+                            z.iter_mut().zip(q.iter().zip(&mid)).zip(&spans).zip(&free)
+                        {
+                            *zi = if *f {
+                                self.null_space_gain * (mi - qi) / si
+                            } else {
+                                0.0
+                            };
                         }
                         // (I − J⁺J) z with J⁺J = Jᵀ U_r Σ_r⁻² U_rᵀ J over the non-zero σ.
                         let jz = &ws.weighted * &z;
@@ -315,11 +351,17 @@ impl InverseKinematicsSolver for NumericalSolver {
             }
         }
         Err(IkError::Unreachable(Box::new(Unreachable {
-            reason: if out_of_time { UnreachableReason::BudgetExhausted } else { UnreachableReason::AttemptsExhausted },
+            reason: if out_of_time {
+                UnreachableReason::BudgetExhausted
+            } else {
+                UnreachableReason::AttemptsExhausted
+            },
             solver: SolverKind::Numerical,
             best_position_error_m: best_pos,
             best_orientation_error_rad: best_rot,
-            best_joints: best_cost.is_finite().then(|| JointVector::from_trusted(best_q)),
+            best_joints: best_cost
+                .is_finite()
+                .then(|| JointVector::from_trusted(best_q)),
             iterations: total_iterations,
             restarts,
             elapsed: start.elapsed(),
