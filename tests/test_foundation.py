@@ -12,7 +12,7 @@ import pytest
 
 from graspd import Client, GraspdError
 from graspd.process import ServerProcess, default_binary
-from graspd.v1 import grasps_pb2, policy_pb2
+from graspd.v1 import grasps_pb2
 
 MIB = 1024 * 1024
 
@@ -85,14 +85,6 @@ def test_metrics_count_the_calls_made(server: ServerProcess, client: Client) -> 
     assert after - before == 3
     count = _metric(server.metrics_url, "graspd_rpc_duration_seconds_count", method=method)
     assert count >= 3
-
-
-def test_unbuilt_methods_answer_unimplemented_with_a_message(client: Client) -> None:
-    # Policy serving is the one part not built yet.
-    with pytest.raises(grpc.RpcError) as err:
-        client.stub.StepPolicy(policy_pb2.StepPolicyRequest(model="none"), timeout=10)
-    assert err.value.code() == grpc.StatusCode.UNIMPLEMENTED
-    assert "StepPolicy" in err.value.details()
 
 
 def test_version_reports_libtorch_and_cuda() -> None:

@@ -53,6 +53,8 @@ pub struct Config {
     pub robots_dir: PathBuf,
     /// Where models run.
     pub device: DeviceChoice,
+    /// libtorch's intra-op threads on the CPU (small models answer fastest on one).
+    pub torch_threads: usize,
     /// Log line format.
     pub log_format: LogFormat,
     /// Log filter in `tracing` syntax, e.g. `info` or `graspd=debug`.
@@ -74,6 +76,7 @@ impl Default for Config {
             models_dir: PathBuf::from("models"),
             robots_dir: PathBuf::from("robots"),
             device: DeviceChoice::Auto,
+            torch_threads: 1,
             log_format: LogFormat::Text,
             log_level: "info".to_owned(),
         }
@@ -144,6 +147,9 @@ impl Config {
                 "max_message_bytes",
                 "must fit in 32 bits (gRPC frame length)",
             ));
+        }
+        if self.torch_threads == 0 || self.torch_threads > 256 {
+            return Err(invalid("torch_threads", "must be between 1 and 256"));
         }
         if self.concurrency_limit == 0 {
             return Err(invalid("concurrency_limit", "must be at least 1"));

@@ -64,6 +64,9 @@ struct ServeArgs {
     /// Where models run.
     #[arg(long, env = "GRASPD_DEVICE")]
     device: Option<DeviceChoice>,
+    /// libtorch CPU threads.
+    #[arg(long, env = "GRASPD_TORCH_THREADS")]
+    torch_threads: Option<usize>,
     /// Log line format.
     #[arg(long, env = "GRASPD_LOG_FORMAT")]
     log_format: Option<LogFormat>,
@@ -113,6 +116,7 @@ impl ServeArgs {
             models_dir,
             robots_dir,
             device,
+            torch_threads,
             log_format,
             log_level
         );

@@ -45,6 +45,7 @@ pub async fn serve(
 ) -> anyhow::Result<()> {
     config.validate()?;
     let device = learned::resolve_device(config.device)?;
+    learned::set_cpu_threads(config.torch_threads);
     let models = ModelRegistry::load_dir(&config.models_dir, device)?;
     tracing::info!(
         device = learned::device_name(device),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from types import TracebackType
 
@@ -510,6 +511,42 @@ class Client:
         )
 
     # --- models and policies ---------------------------------------------------------------
+
+    def step_policy(self, model: str, observations: npt.ArrayLike) -> npt.NDArray[np.float32]:
+        """Actions for one observation (D,) → (A,), or a batch (B, D) → (B, A)."""
+        obs = np.asarray(observations, dtype=np.float32)
+        single = obs.ndim == 1
+        rows = obs.reshape(1, -1) if single else obs
+        request = policy_pb2.StepPolicyRequest(
+            model=model, observations=rows.ravel(), batch_size=rows.shape[0]
+        )
+        response = self._call("StepPolicy", request)
+        actions = np.asarray(response.actions, dtype=np.float32).reshape(  # type: ignore[attr-defined]
+            response.batch_size, response.action_dim  # type: ignore[attr-defined]
+        )
+        return actions[0] if single else actions
+
+    def stream_policy(
+        self, model: str, observations: Iterable[npt.ArrayLike]
+    ) -> Iterator[tuple[int, npt.NDArray[np.float32]]]:
+        """One control-loop session: yields (sequence, action) for each observation, in order.
+
+        ``observations`` is consumed lazily, so a loop can compute each observation from the
+        previous action (use a generator fed from the loop).
+        """
+
+        def requests() -> Iterator[policy_pb2.PolicyStreamRequest]:
+            for i, obs in enumerate(observations):
+                yield policy_pb2.PolicyStreamRequest(
+                    model=model if i == 0 else "", sequence=i,
+                    observation=np.asarray(obs, dtype=np.float32).ravel(),
+                )
+
+        try:
+            for answer in self.stub.StreamPolicy(requests()):
+                yield answer.sequence, np.asarray(answer.action, dtype=np.float32)
+        except grpc.RpcError as error:
+            raise GraspdError.from_rpc_error("StreamPolicy", error) from None
 
     def list_models(self) -> list[ModelInfo]:
         """The TorchScript models the server has loaded."""

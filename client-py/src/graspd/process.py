@@ -7,6 +7,7 @@ import os
 import signal
 import socket
 import subprocess
+import time
 from pathlib import Path
 from types import TracebackType
 
@@ -47,6 +48,8 @@ class ServerProcess:
         binary: Path | None = None,
         args: list[str] | None = None,
         log_path: Path | None = None,
+        models_dir: Path | None = None,
+        robots_dir: Path | None = None,
         startup_timeout: float = 60.0,
     ) -> None:
         self.binary = binary or default_binary()
@@ -55,6 +58,8 @@ class ServerProcess:
         self.address = f"127.0.0.1:{self.port}"
         self.metrics_url = f"http://127.0.0.1:{self.metrics_port}/metrics"
         self.args = list(args or [])
+        self.models_dir = models_dir or REPO_ROOT / "models"
+        self.robots_dir = robots_dir or REPO_ROOT / "robots"
         tmp = Path(os.environ.get("TMPDIR", "/tmp"))
         self.log_path = log_path or tmp / f"graspd-{self.port}.log"
         self.startup_timeout = startup_timeout
@@ -67,21 +72,27 @@ class ServerProcess:
             str(self.binary), "serve",
             "--listen", self.address,
             "--metrics-listen", f"127.0.0.1:{self.metrics_port}",
-            "--models-dir", str(REPO_ROOT / "models"),
-            "--robots-dir", str(REPO_ROOT / "robots"),
+            "--models-dir", str(self.models_dir),
+            "--robots-dir", str(self.robots_dir),
             *self.args,
         ]
         log = self.log_path.open("wb")
         env = {k: v for k, v in os.environ.items() if k != "LD_LIBRARY_PATH"}
         self.process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env)
         log.close()
+        deadline = time.monotonic() + self.startup_timeout
         with Client(self.address) as client:
-            try:
-                client.wait_until_serving(timeout=self.startup_timeout)
-            except TimeoutError:
-                self.kill()
-                raise RuntimeError(f"graspd did not start; log:\n{self.log()}") from None
-        return self
+            while True:
+                if self.process.poll() is not None:
+                    raise RuntimeError(f"graspd exited with {self.process.returncode}; log:\n"
+                                       f"{self.log()}")
+                try:
+                    client.wait_until_serving(timeout=0.5)
+                    return self
+                except TimeoutError:
+                    if time.monotonic() > deadline:
+                        self.kill()
+                        raise RuntimeError(f"graspd did not start; log:\n{self.log()}") from None
 
     def log(self) -> str:
         return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""

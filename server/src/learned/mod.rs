@@ -3,7 +3,7 @@
 //! row-major `f32` data.
 
 mod manifest;
-mod model;
+pub mod model;
 
 pub use manifest::{Manifest, ModelKind};
 pub use model::{ModelRegistry, TorchModel};
@@ -55,6 +55,11 @@ pub const LIBTORCH_VERSION: &str = env!("GRASPD_LIBTORCH_VERSION");
 /// Whether libtorch can use a CUDA device on this machine.
 pub fn cuda_available() -> bool {
     tch::Cuda::is_available()
+}
+
+/// Sets libtorch's intra-op thread count for CPU inference.
+pub fn set_cpu_threads(threads: usize) {
+    tch::set_num_threads(i32::try_from(threads).unwrap_or(i32::MAX));
 }
 
 /// Resolves the configured device: `auto` picks CUDA when available.

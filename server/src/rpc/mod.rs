@@ -6,6 +6,7 @@ pub mod call;
 mod convert;
 mod grasps;
 mod kinematics;
+mod policy;
 mod status;
 
 use std::sync::Arc;
@@ -30,7 +31,7 @@ pub mod pb {
     pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("graspd_descriptor");
 }
 
-pub use status::{invalid, not_built};
+pub use status::invalid;
 
 /// What every handler shares: the loaded models and robots.
 #[derive(Debug)]
@@ -45,8 +46,6 @@ impl Planner {
         Self { models, robots }
     }
 }
-
-type StreamOf<T> = std::pin::Pin<Box<dyn tokio_stream::Stream<Item = Result<T, Status>> + Send>>;
 
 #[tonic::async_trait]
 impl pb::grasp_planner_server::GraspPlanner for Planner {
@@ -91,18 +90,18 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
 
     async fn step_policy(
         &self,
-        _request: Request<pb::StepPolicyRequest>,
+        request: Request<pb::StepPolicyRequest>,
     ) -> Result<Response<pb::StepPolicyResponse>, Status> {
-        Err(not_built("StepPolicy", "policy serving"))
+        policy::step_policy(&self.models, request.get_ref()).map(Response::new)
     }
 
-    type StreamPolicyStream = StreamOf<pb::PolicyStreamResponse>;
+    type StreamPolicyStream = tokio_stream::wrappers::ReceiverStream<Result<pb::PolicyStreamResponse, Status>>;
 
     async fn stream_policy(
         &self,
-        _request: Request<Streaming<pb::PolicyStreamRequest>>,
+        request: Request<Streaming<pb::PolicyStreamRequest>>,
     ) -> Result<Response<Self::StreamPolicyStream>, Status> {
-        Err(not_built("StreamPolicy", "policy serving"))
+        Ok(Response::new(policy::stream_policy(Arc::clone(&self.models), request.into_inner())))
     }
 
     async fn list_models(

@@ -1,7 +1,7 @@
 //! The one place domain errors become gRPC statuses, with the small set of codes graspd
 //! documents: INVALID_ARGUMENT (bad input, the field named), NOT_FOUND (unknown robot or model),
 //! FAILED_PRECONDITION (a request the chosen robot or model cannot serve), RESOURCE_EXHAUSTED
-//! (overload), INTERNAL (a bug or a libtorch failure), UNIMPLEMENTED (not built yet).
+//! (overload), INTERNAL (a bug or a libtorch failure).
 
 use tonic::Status;
 
@@ -10,14 +10,6 @@ use crate::learned::LearnedError;
 /// Bad input: `field` is the request path of the offending field, `problem` what is wrong.
 pub fn invalid(field: impl std::fmt::Display, problem: impl std::fmt::Display) -> Status {
     Status::invalid_argument(format!("{field}: {problem}"))
-}
-
-/// A method this server version does not serve yet.
-pub fn not_built(method: &str, issue: &str) -> Status {
-    Status::unimplemented(format!(
-        "{method} is not implemented in graspd {} yet ({issue})",
-        env!("CARGO_PKG_VERSION")
-    ))
 }
 
 impl From<LearnedError> for Status {
