@@ -13,7 +13,7 @@ export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export GRASPD_BIN ?= $(CURDIR)/target/debug/graspd
 CARGO ?= cargo
 
-.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik bench-plan clean
+.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik bench-plan bench-rpc bench-policy clean
 
 help:
 	@echo "make demo     start a server, query it, stop it"
@@ -63,7 +63,7 @@ fmt: $(STAMP)
 	$(CARGO) fmt --all
 	$(VENV)/bin/ruff check --fix client-py tests
 
-bench: bench-ik bench-plan
+bench: bench-ik bench-rpc bench-plan
 
 # The IK protocol with its peers in the same run (ik-geo builds nlopt with the venv's cmake).
 bench-ik: $(STAMP)
@@ -71,6 +71,13 @@ bench-ik: $(STAMP)
 
 bench-plan: release
 	$(PY) -m graspd.bench_plan
+
+# SolveIK single vs batch, StepPolicy and StreamPolicy (1 kHz) over loopback, in-process server.
+bench-rpc: $(STAMP)
+	$(CARGO) bench -p graspd --bench rpc
+
+bench-policy: $(STAMP)
+	$(CARGO) bench -p graspd --bench rpc -- --models-dir models --policy grasp_lift
 
 clean:
 	$(CARGO) clean

@@ -150,3 +150,20 @@ def test_bad_input_names_the_field(client: Client, frame) -> None:  # type: igno
         client.plan_grasps(**_depth_kwargs(frame), object_id=999)
     assert missing.value.code == grpc.StatusCode.INVALID_ARGUMENT
     assert missing.value.details.startswith("object_id:")
+
+
+def test_rerun_recording_of_a_call_changes_nothing(tmp_path, frame) -> None:  # type: ignore[no-untyped-def]
+    from graspd.process import ServerProcess
+
+    with ServerProcess(args=["--rerun", f"save:{tmp_path}"]) as server, server.client() as c:
+        recorded = c.plan_grasps(**_depth_kwargs(frame), seed=5)
+    with ServerProcess() as server, server.client() as c:
+        plain = c.plan_grasps(**_depth_kwargs(frame), seed=5)
+    assert [g.pose_in_world.tolist() for g in recorded.grasps] == [
+        g.pose_in_world.tolist() for g in plain.grasps
+    ]
+    [rrd] = list(tmp_path.glob("*.rrd"))
+    data = rrd.read_bytes()
+    assert data[:4] == b"RRF2"
+    for entity in [b"plan/0/input", b"plan/0/objects", b"plan/0/grasps", b"plan/0/table"]:
+        assert entity in data

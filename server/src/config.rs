@@ -7,6 +7,8 @@ use std::time::Duration;
 
 use serde::Deserialize;
 
+use crate::inspect::RerunTarget;
+
 /// Where TorchScript models run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum, Default)]
 #[serde(rename_all = "lowercase")]
@@ -59,6 +61,16 @@ pub struct Config {
     pub log_format: LogFormat,
     /// Log filter in `tracing` syntax, e.g. `info` or `graspd=debug`.
     pub log_level: String,
+    /// Recording of PlanGrasps calls: `off`, `save:DIR` or `connect:ADDR` (rerun).
+    #[serde(deserialize_with = "rerun_target")]
+    pub rerun: RerunTarget,
+}
+
+fn rerun_target<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> Result<RerunTarget, D::Error> {
+    let text = String::deserialize(deserializer)?;
+    text.parse().map_err(serde::de::Error::custom)
 }
 
 /// The message size limit the service is designed for: large full-frame clouds fit.
@@ -79,6 +91,7 @@ impl Default for Config {
             torch_threads: 1,
             log_format: LogFormat::Text,
             log_level: "info".to_owned(),
+            rerun: RerunTarget::Off,
         }
     }
 }

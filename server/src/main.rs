@@ -26,7 +26,7 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Serve the gRPC API.
-    Serve(ServeArgs),
+    Serve(Box<ServeArgs>),
     /// Ask a running server's health service; exits 0 when it is SERVING.
     Health(HealthArgs),
 }
@@ -73,6 +73,9 @@ struct ServeArgs {
     /// Log filter, e.g. `info` or `graspd=debug`.
     #[arg(long, env = "GRASPD_LOG")]
     log_level: Option<String>,
+    /// Record PlanGrasps calls to rerun: off, save:DIR or connect:ADDR.
+    #[arg(long, env = "GRASPD_RERUN")]
+    rerun: Option<graspd::inspect::RerunTarget>,
 }
 
 #[derive(Debug, Args)]
@@ -118,7 +121,8 @@ impl ServeArgs {
             device,
             torch_threads,
             log_format,
-            log_level
+            log_level,
+            rerun
         );
         config.validate()?;
         Ok(config)
@@ -198,7 +202,7 @@ fn main() -> anyhow::Result<std::process::ExitCode> {
             Ok(std::process::ExitCode::from(2))
         }
         Some(Command::Serve(args)) => {
-            let config = args.into_config()?;
+            let config = (*args).into_config()?;
             init_logging(&config)?;
             runtime.block_on(graspd::server::serve(
                 config,

@@ -10,6 +10,7 @@ use graspd_kinematics::{Chain, IkMode, IkRequest, JointVector, SolutionSet, Tole
 use graspd_perception::{Aabb, CameraCloud, PerceptionParams, Target};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
+use crate::inspect::Inspector;
 use crate::robots::Robot;
 
 /// The reachability part of a request.
@@ -122,6 +123,7 @@ pub fn grasp_from_tcp(gripper: &Gripper, depth: f32) -> Isometry3<f64> {
 pub fn plan(
     request: PlanRequest<'_>,
     scorer: Option<&dyn Scorer>,
+    inspector: &Inspector,
 ) -> Result<PlanOut, PlanningError> {
     let PlanRequest {
         cloud,
@@ -135,6 +137,12 @@ pub fn plan(
     } = request;
     gripper.validate().map_err(graspd_grasp::PlanError::from)?;
     let mut timings = vec![("decode", cloud.decode_time)];
+    let input_in_world: Vec<nalgebra::Point3<f32>> = if inspector.is_on() {
+        let pose: Isometry3<f32> = world_from_camera.cast();
+        cloud.points_in_camera.iter().map(|p| pose * p).collect()
+    } else {
+        Vec::new()
+    };
     let scene =
         graspd_perception::perceive(cloud, &world_from_camera, workspace.as_ref(), &perception)?;
     timings.extend_from_slice(scene.timings());
@@ -208,7 +216,7 @@ pub fn plan(
     if reach.is_some() {
         timings.push(("reachability", start.elapsed()));
     }
-    Ok(PlanOut {
+    let out = PlanOut {
         grasps,
         timings,
         perception: *scene.counts(),
@@ -216,7 +224,9 @@ pub fn plan(
         unreachable,
         table: scene.table().copied(),
         ranking: plan.ranking,
-    })
+    };
+    inspector.record_plan(&input_in_world, &scene, &out, &gripper);
+    Ok(out)
 }
 
 /// Largest joint step allowed between consecutive waypoints (no branch flips), radians.

@@ -12,6 +12,7 @@ use tonic::codec::CompressionEncoding;
 use tonic::transport::Server;
 
 use crate::config::Config;
+use crate::inspect::Inspector;
 use crate::learned::{self, ModelRegistry};
 use crate::robots::RobotRegistry;
 use crate::rpc::call::{CallLayer, CallLimits, DURATION_SECONDS};
@@ -38,9 +39,23 @@ pub fn install_metrics(addr: SocketAddr) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs the server until `shutdown` resolves, then drains for at most the grace period.
+/// Binds `config.listen` and runs the server until `shutdown` resolves, then drains for at most
+/// the grace period.
 pub async fn serve(
     config: Config,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> anyhow::Result<()> {
+    let listener = TcpListener::bind(config.listen)
+        .await
+        .with_context(|| format!("cannot listen on {}", config.listen))?;
+    serve_on(config, listener, shutdown).await
+}
+
+/// Runs the server on a bound listener (an in-process server for benchmarks and tests binds
+/// port 0 and reads the port from the listener first).
+pub async fn serve_on(
+    config: Config,
+    listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
     config.validate()?;
@@ -60,7 +75,8 @@ pub async fn serve(
     let robots = RobotRegistry::with_builtins(&config.robots_dir)
         .with_context(|| format!("robots_dir {}", config.robots_dir.display()))?;
     tracing::info!(robots = ?robots.names(), robots_dir = %config.robots_dir.display(), "robots loaded");
-    let planner = Planner::new(Arc::new(models), Arc::new(robots));
+    let inspector = Arc::new(Inspector::open(&config.rerun)?);
+    let planner = Planner::new(Arc::new(models), Arc::new(robots), Arc::clone(&inspector));
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<GraspPlannerServer<Planner>>().await;
     let reflection_v1 = tonic_reflection::server::Builder::configure()
@@ -78,9 +94,6 @@ pub async fn serve(
         .max_encoding_message_size(config.max_message_bytes)
         .accept_compressed(CompressionEncoding::Gzip);
 
-    let listener = TcpListener::bind(config.listen)
-        .await
-        .with_context(|| format!("cannot listen on {}", config.listen))?;
     let local = listener.local_addr().context("listener address")?;
     tracing::info!(addr = %local, version = env!("CARGO_PKG_VERSION"), "graspd listening on {local}");
 
@@ -125,6 +138,7 @@ pub async fn serve(
         result = server => result.context("gRPC server")?,
         () = grace_timer => tracing::warn!("grace period over: stopping with calls still in flight"),
     }
+    inspector.flush();
     tracing::info!("stopped");
     Ok(())
 }

@@ -129,10 +129,36 @@ pub enum PlanError {
     Gripper(#[from] crate::gripper::GripperError),
 }
 
-/// Weights of the combined analytic score.
-const W_FORCE_CLOSURE: f32 = 0.5;
-const W_EPSILON: f32 = 0.3;
+/// Weights of the combined analytic score (they sum to 1). Calibrated in physics (PROTOCOLS §2,
+/// clutter of `random_urdfs` 000–699 and the hard set, μ = 0.5, 20 N): force closure of the
+/// estimated contact normals, how deep the fingers reach past the contacts, how narrow the
+/// grasp is relative to the opening and how level the closing axis is predict success; ε adds
+/// little beyond force closure (it is 0 for most single-view candidates, whose far side is
+/// unseen).
+const W_FORCE_CLOSURE: f32 = 0.3;
+const W_EPSILON: f32 = 0.05;
 const W_DEPTH: f32 = 0.2;
+const W_NARROW: f32 = 0.3;
+const W_LEVEL: f32 = 0.15;
+
+/// The level term: 1 when the closing axis lies parallel to the table, 0 when it stands
+/// upright. A tilted closing axis pinches an object between a top edge and a low side, and it
+/// squeezes out; 1 without a table.
+fn level(closing: &nalgebra::Vector3<f32>, scene: &GraspScene) -> f32 {
+    scene
+        .table
+        .map_or(1.0, |plane| 1.0 - closing.dot(&plane.normal).abs().min(1.0))
+}
+
+/// The width term: 1 for a closed hand, 0 at the full opening. Wide grasps hold big (heavy)
+/// objects across long lever arms, or boxes across a diagonal, and slip far more often.
+fn narrowness(width: f32, max_width: f32) -> f32 {
+    if max_width > 0.0 {
+        (1.0 - width / max_width).clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
+}
 
 /// Plans grasps on `scene`.
 pub fn plan(
@@ -177,7 +203,13 @@ pub fn plan(
             let fc = (1.0 - metrics::friction_needed(&c.contacts, &c.contact_normals) / max_fc)
                 .clamp(0.0, 1.0);
             let depth = (c.depth / (0.8 * gripper.finger_length)).clamp(0.0, 1.0);
-            (W_FORCE_CLOSURE * fc + W_DEPTH * depth) / (W_FORCE_CLOSURE + W_DEPTH)
+            let narrow = narrowness(c.width, gripper.max_width);
+            let flat = level(
+                &(c.world_from_grasp.rotation * nalgebra::Vector3::y()),
+                scene,
+            );
+            (W_FORCE_CLOSURE * fc + W_DEPTH * depth + W_NARROW * narrow + W_LEVEL * flat)
+                / (W_FORCE_CLOSURE + W_DEPTH + W_NARROW + W_LEVEL)
         })
         .collect();
     let centres = object_centres(scene);
@@ -203,7 +235,19 @@ pub fn plan(
             0.0
         };
         let depth = (c.depth / (0.8 * gripper.finger_length)).clamp(0.0, 1.0);
-        (q, W_FORCE_CLOSURE * fc + W_EPSILON * eps + W_DEPTH * depth)
+        let narrow = narrowness(c.width, gripper.max_width);
+        let flat = level(
+            &(c.world_from_grasp.rotation * nalgebra::Vector3::y()),
+            scene,
+        );
+        (
+            q,
+            W_FORCE_CLOSURE * fc
+                + W_EPSILON * eps
+                + W_DEPTH * depth
+                + W_NARROW * narrow
+                + W_LEVEL * flat,
+        )
     };
 
     let mut order: Vec<usize> = (0..candidates.len()).collect();

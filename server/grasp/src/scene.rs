@@ -1,7 +1,8 @@
 //! The scene a planner works on: object points with normals and object labels, the table plane,
 //! and a kd-tree over the points for neighbourhood queries. All in the world frame.
 
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use kiddo::SquaredEuclidean;
+use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use nalgebra::{Point3, Vector3};
 
 /// A plane n·p + d = 0 with unit normal n pointing up (away from the table's underside).
@@ -32,7 +33,7 @@ pub struct GraspScene {
     pub table: Option<Plane>,
     /// Indices of the points candidates are drawn from (a target object); `None`: all.
     pub sample_from: Option<Vec<u32>>,
-    tree: ImmutableKdTree<f32, 3>,
+    tree: Option<ImmutableKdTree<f32, u32, 3, 32>>,
 }
 
 impl std::fmt::Debug for GraspScene {
@@ -75,7 +76,7 @@ impl GraspScene {
             });
         }
         let coords: Vec<[f32; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
-        let tree = ImmutableKdTree::new_from_slice(&coords).unwrap_or_default();
+        let tree = (!coords.is_empty()).then(|| ImmutableKdTree::new_from_slice(&coords));
         Ok(Self {
             points,
             normals,
@@ -89,16 +90,10 @@ impl GraspScene {
     /// Indices of the points within `radius` of `centre`, unsorted.
     pub fn within(&self, centre: &Point3<f32>, radius: f32, out: &mut Vec<u32>) {
         out.clear();
-        if self.points.is_empty() {
-            return;
-        }
-        let found = self
-            .tree
-            .query(&[centre.x, centre.y, centre.z])
-            .within::<SquaredEuclidean<f32>>(radius * radius)
-            .unsorted()
-            .execute();
-        out.extend(found.iter().map(|item| item.item));
+        let Some(tree) = &self.tree else { return };
+        let found = tree
+            .within_unsorted::<SquaredEuclidean>(&[centre.x, centre.y, centre.z], radius * radius);
+        out.extend(found.iter().map(|n| n.item));
     }
 
     /// The point and normal at an index.

@@ -15,6 +15,7 @@ use super::convert::{isometry, optional_isometry, pose};
 use super::kinematics::robot;
 use super::pb;
 use super::status::invalid;
+use crate::inspect::Inspector;
 use crate::planning::{self, PlanOut, PlanRequest, PlanningError, Reach};
 use crate::robots::RobotRegistry;
 
@@ -274,6 +275,7 @@ fn reach(registry: &RobotRegistry, r: Option<&pb::Reachability>) -> Result<Optio
 pub async fn plan_grasps(
     registry: &RobotRegistry,
     scorer: Option<Arc<dyn graspd_grasp::Scorer>>,
+    inspector: Arc<Inspector>,
     request: pb::PlanGraspsRequest,
 ) -> Result<pb::PlanGraspsResponse, Status> {
     let gripper = gripper(&request)?;
@@ -363,6 +365,7 @@ pub async fn plan_grasps(
                 reach,
             },
             scorer.as_deref(),
+            &inspector,
         )
         .map_err(planning_status)
     })

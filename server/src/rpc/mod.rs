@@ -13,6 +13,7 @@ use std::sync::Arc;
 
 use tonic::{Request, Response, Status, Streaming};
 
+use crate::inspect::Inspector;
 use crate::learned::{self, ModelKind, ModelRegistry};
 use crate::robots::RobotRegistry;
 
@@ -38,12 +39,21 @@ pub use status::invalid;
 pub struct Planner {
     models: Arc<ModelRegistry>,
     robots: Arc<RobotRegistry>,
+    inspector: Arc<Inspector>,
 }
 
 impl Planner {
-    /// A planner serving these models and robots.
-    pub fn new(models: Arc<ModelRegistry>, robots: Arc<RobotRegistry>) -> Self {
-        Self { models, robots }
+    /// A planner serving these models and robots, recording through `inspector`.
+    pub fn new(
+        models: Arc<ModelRegistry>,
+        robots: Arc<RobotRegistry>,
+        inspector: Arc<Inspector>,
+    ) -> Self {
+        Self {
+            models,
+            robots,
+            inspector,
+        }
     }
 }
 
@@ -83,9 +93,14 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
         &self,
         request: Request<pb::PlanGraspsRequest>,
     ) -> Result<Response<pb::PlanGraspsResponse>, Status> {
-        grasps::plan_grasps(&self.robots, None, request.into_inner())
-            .await
-            .map(Response::new)
+        grasps::plan_grasps(
+            &self.robots,
+            None,
+            Arc::clone(&self.inspector),
+            request.into_inner(),
+        )
+        .await
+        .map(Response::new)
     }
 
     async fn step_policy(
@@ -95,13 +110,17 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
         policy::step_policy(&self.models, request.get_ref()).map(Response::new)
     }
 
-    type StreamPolicyStream = tokio_stream::wrappers::ReceiverStream<Result<pb::PolicyStreamResponse, Status>>;
+    type StreamPolicyStream =
+        tokio_stream::wrappers::ReceiverStream<Result<pb::PolicyStreamResponse, Status>>;
 
     async fn stream_policy(
         &self,
         request: Request<Streaming<pb::PolicyStreamRequest>>,
     ) -> Result<Response<Self::StreamPolicyStream>, Status> {
-        Ok(Response::new(policy::stream_policy(Arc::clone(&self.models), request.into_inner())))
+        Ok(Response::new(policy::stream_policy(
+            Arc::clone(&self.models),
+            request.into_inner(),
+        )))
     }
 
     async fn list_models(

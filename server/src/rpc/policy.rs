@@ -36,7 +36,12 @@ fn policy(models: &ModelRegistry, name: &str) -> Result<Arc<LoadedModel>, Status
 }
 
 /// Runs `rows` observations through the policy; actions clamped to the manifest's bounds.
-fn act(model: &LoadedModel, field: &'static str, observations: &[f32], rows: usize) -> Result<(Vec<f32>, u32), Status> {
+fn act(
+    model: &LoadedModel,
+    field: &'static str,
+    observations: &[f32],
+    rows: usize,
+) -> Result<(Vec<f32>, u32), Status> {
     let manifest = &model.manifest;
     let cols = manifest.input_dim;
     if observations.len() != rows * cols {
@@ -51,7 +56,13 @@ fn act(model: &LoadedModel, field: &'static str, observations: &[f32], rows: usi
         ));
     }
     if let Some(i) = observations.iter().position(|v| !v.is_finite()) {
-        return Err(invalid(field, format!("value {i} is {}", observations.get(i).copied().unwrap_or(f32::NAN))));
+        return Err(invalid(
+            field,
+            format!(
+                "value {i} is {}",
+                observations.get(i).copied().unwrap_or(f32::NAN)
+            ),
+        ));
     }
     let start = Instant::now();
     let (mut actions, out_cols) = model.model.forward(field, observations, rows, cols)?;
@@ -65,7 +76,8 @@ fn act(model: &LoadedModel, field: &'static str, observations: &[f32], rows: usi
     if !manifest.action_low.is_empty() && !manifest.action_high.is_empty() {
         for (i, a) in actions.iter_mut().enumerate() {
             let j = i % out_cols;
-            if let (Some(lo), Some(hi)) = (manifest.action_low.get(j), manifest.action_high.get(j)) {
+            if let (Some(lo), Some(hi)) = (manifest.action_low.get(j), manifest.action_high.get(j))
+            {
                 *a = a.clamp(*lo, *hi);
             }
         }
@@ -74,7 +86,10 @@ fn act(model: &LoadedModel, field: &'static str, observations: &[f32], rows: usi
 }
 
 /// StepPolicy.
-pub fn step_policy(models: &ModelRegistry, request: &pb::StepPolicyRequest) -> Result<pb::StepPolicyResponse, Status> {
+pub fn step_policy(
+    models: &ModelRegistry,
+    request: &pb::StepPolicyRequest,
+) -> Result<pb::StepPolicyResponse, Status> {
     let model = policy(models, &request.model)?;
     let rows = request.batch_size.max(1) as usize;
     let (actions, inference_us) = act(&model, "observations", &request.observations, rows)?;

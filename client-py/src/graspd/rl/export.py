@@ -1,0 +1,137 @@
+"""Export of a trained SAC actor as a TorchScript policy plus the manifest the server reads.
+
+The exported module is the actor's deterministic forward, ``tanh(μ(obs))`` mapped linearly onto
+``[action_low, action_high]`` (here the environment's ``[-1, 1]``; the physical scaling of each
+action is :data:`graspd.rl.env.ACTION_SCALE`, written in the manifest). It takes a float32
+tensor ``(batch, input_dim)`` and returns ``(batch, output_dim)``. Observations are used as the
+environment emits them (already scaled to about unit range), so there is no normaliser to fold.
+
+``python -m graspd.rl.export RUN/best_model.zip --out models`` writes
+``models/grasp_lift_policy.pt`` and ``models/grasp_lift_policy.toml``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from graspd.rl.env import ACTION_DIM, ACTION_SCALE, CONTROL_HZ, OBS_DIM, PHYSICS_HZ
+
+__all__ = ["DeterministicActor", "export", "manifest_text"]
+
+NAME = "grasp_lift"
+FILE = "grasp_lift_policy.pt"
+
+OBS_LAYOUT = (
+    "obs[0:3] hand (grasp frame) position - (0.55, 0, table) / 0.2 m; obs[3:5] sin, cos hand "
+    "yaw; obs[5] finger opening / 0.08 m; obs[6:9] hand velocity / 0.5 m/s; obs[9:12] box "
+    "centre - hand (world axes) / 0.1 m; obs[12:14] sin 4θ, cos 4θ of box yaw relative to "
+    "hand; obs[14] box lift above table / 0.1 m; obs[15:18] box velocity / 0.5 m/s; "
+    "obs[18:20] left, right finger touches box (0/1)."
+)
+
+
+class DeterministicActor(nn.Module):
+    """``obs -> low + (tanh(μ(obs)) + 1) / 2 · (high - low)`` of an SB3 SAC actor."""
+
+    def __init__(self, actor: nn.Module, low: np.ndarray, high: np.ndarray) -> None:
+        super().__init__()
+        self.latent_pi = actor.latent_pi
+        self.mu = actor.mu
+        self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32))
+        self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        squashed = torch.tanh(self.mu(self.latent_pi(obs.float())))
+        return self.low + (squashed + 1.0) * 0.5 * (self.high - self.low)
+
+
+def manifest_text(
+    *, low: list[float], high: list[float], summary: dict[str, Any] | None, success: float | None
+) -> str:
+    """The ``grasp_lift_policy.toml`` text."""
+    s = summary or {}
+    run = (
+        f"Training: {s.get('algo', 'SAC')} (Stable-Baselines3), {s.get('train_steps', '?')} env "
+        f"steps on {s.get('n_envs', '?')} environments (+{s.get('demo_steps', 0)} scripted "
+        f"demonstration steps in the replay buffer), {s.get('train_wall_s', '?')} s wall on 2 CPU "
+        f"cores (of which {s.get('setup_wall_s', 0)} s collecting demonstrations), "
+        f"{s.get('env_steps_per_s', '?')} env steps/s while learning; actor MLP "
+        f"{s.get('net', '?')}."
+    )
+    ev = (
+        f"Evaluation: deterministic policy, 100 episodes, seeds 10000-10099: success {success:.2f}."
+        if success is not None
+        else "Evaluation: not run."
+    )
+    scale = ", ".join(f"{v:g}" for v in ACTION_SCALE)
+    desc = (
+        f"Environment graspd/GraspLift-v0 (PyBullet Panda, {PHYSICS_HZ} Hz physics, "
+        f"{CONTROL_HZ} Hz control). {OBS_LAYOUT} Actions in [-1, 1]: dx, dy, dz "
+        f"(x {ACTION_SCALE[0]:g} m per step), dyaw (x {ACTION_SCALE[3]:g} rad per step), "
+        f"gripper (-1 closed ... +1 open "
+        f"{ACTION_SCALE[4]:g} m); physical scale per action [{scale}]. {run} {ev}"
+    )
+    fmt = lambda xs: "[" + ", ".join(f"{x:.1f}" for x in xs) + "]"  # noqa: E731
+    return (
+        f'name = "{NAME}"\n'
+        'kind = "policy"\n'
+        f'file = "{FILE}"\n'
+        f"input_dim = {OBS_DIM}\n"
+        f"output_dim = {ACTION_DIM}\n"
+        f"action_low = {fmt(low)}\n"
+        f"action_high = {fmt(high)}\n"
+        f'description = """{desc}"""\n'
+    )
+
+
+def export(
+    model_path: Path | str,
+    out_dir: Path | str,
+    *,
+    summary: dict[str, Any] | None = None,
+    success: float | None = None,
+) -> Path:
+    """Traces the deterministic actor of ``model_path`` into ``out_dir``; returns the .pt path."""
+    from stable_baselines3 import SAC
+
+    model = SAC.load(model_path, device="cpu")
+    low = model.action_space.low.astype(np.float32)
+    high = model.action_space.high.astype(np.float32)
+    module = DeterministicActor(model.policy.actor, low, high).eval()
+    example = torch.zeros(1, OBS_DIM)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    pt = out / FILE
+    # The server loads TorchScript (libtorch through tch); torch 2.13 flags jit as deprecated.
+    with warnings.catch_warnings(), torch.no_grad():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        traced = torch.jit.trace(module, example)
+        traced.save(str(pt))
+    (out / "grasp_lift_policy.toml").write_text(
+        manifest_text(low=low.tolist(), high=high.tolist(), summary=summary, success=success)
+    )
+    return pt
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command line: export a saved SAC model."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("model", type=Path, help="a Stable-Baselines3 SAC .zip")
+    ap.add_argument("--out", type=Path, default=Path("models"))
+    ap.add_argument("--summary", type=Path, default=None, help="the run's summary.json")
+    ap.add_argument("--success", type=float, default=None, help="evaluation success rate")
+    args = ap.parse_args(argv)
+    summary = json.loads(args.summary.read_text()) if args.summary else None
+    print(export(args.model, args.out, summary=summary, success=args.success))
+
+
+if __name__ == "__main__":
+    main()
