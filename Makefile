@@ -13,13 +13,14 @@ export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export GRASPD_BIN ?= $(CURDIR)/target/debug/graspd
 CARGO ?= cargo
 
-.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik bench-plan bench-rpc bench-policy clean
+.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik bench-plan bench-rpc bench-policy train-policy clean
 
 help:
 	@echo "make demo     start a server, query it, stop it"
 	@echo "make test     every test: cargo tests, clippy, ruff, hadolint, pytest end to end"
 	@echo "make build    debug build of the server (release: make release)"
 	@echo "make proto    regenerate the Python stubs from proto/"
+	@echo "make train-policy  retrain the GraspLift policy shipped in models/"
 	@echo "make bench    benchmarks (bench-ik: IK protocol, bench-plan: PlanGrasps latency)"
 
 $(STAMP): client-py/requirements.txt client-py/pyproject.toml
@@ -75,6 +76,10 @@ bench-plan: release
 # SolveIK single vs batch, StepPolicy and StreamPolicy (1 kHz) over loopback, in-process server.
 bench-rpc: $(STAMP)
 	$(CARGO) bench -p graspd --bench rpc
+
+# Retrain the shipped GraspLift policy from scratch (SAC, ~5 min on 2 cores) and export it.
+train-policy: $(STAMP)
+	$(PY) -m graspd.rl.train --run runs/grasp_lift --export models
 
 bench-policy: $(STAMP)
 	$(CARGO) bench -p graspd --bench rpc -- --models-dir models --policy grasp_lift
