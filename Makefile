@@ -68,7 +68,10 @@ bench: bench-ik bench-rpc bench-plan
 
 # The IK protocol with its peers in the same run (ik-geo builds nlopt with the venv's cmake).
 bench-ik: $(STAMP)
-	CMAKE_POLICY_VERSION_MINIMUM=3.5 $(CARGO) bench -p graspd-kinematics --features peers --bench ik_protocol
+	@mkdir -p target
+	IK_DUMP_PANDA=$(CURDIR)/target/ik_panda_targets.txt CMAKE_POLICY_VERSION_MINIMUM=3.5 \
+	  $(CARGO) bench -p graspd-kinematics --features peers --bench ik_protocol
+	$(PY) -m graspd.bench_ik_pybullet target/ik_panda_targets.txt
 
 bench-plan: release
 	$(PY) -m graspd.bench_plan

@@ -339,6 +339,30 @@ fn run_k(
     row
 }
 
+/// Writes, one line per target, the generating configuration and the `panda_hand` pose (x y z
+/// qx qy qz qw, base frame, TCP offset removed) for the PyBullet peer (`graspd.bench_ik_pybullet`).
+fn dump_hand_targets(chain: &Chain, targets: &[JointVector], path: &str) {
+    use std::io::Write as _;
+    let tcp_inverse = chain.tip_from_tcp().inverse();
+    let mut out = String::new();
+    for q in targets {
+        let hand = chain.fk(q) * tcp_inverse;
+        let (t, r) = (hand.translation.vector, hand.rotation.coords);
+        let values: Vec<String> = q
+            .as_slice()
+            .iter()
+            .chain([t.x, t.y, t.z, r.x, r.y, r.z, r.w].iter())
+            .map(|v| format!("{v:.17e}"))
+            .collect();
+        out.push_str(&values.join(" "));
+        out.push('\n');
+    }
+    let written = std::fs::File::create(path).and_then(|mut f| f.write_all(out.as_bytes()));
+    if let Err(err) = written {
+        eprintln!("cannot write {path}: {err}");
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let count = args
@@ -385,6 +409,9 @@ fn main() {
         "random",
     ));
     let panda_targets = targets(&panda, count, 2025);
+    if let Ok(path) = std::env::var("IK_DUMP_PANDA") {
+        dump_hand_targets(&panda, &panda_targets, &path);
+    }
     for seed in ["mid", "random"] {
         rows.push(run_ours(
             &panda,
