@@ -129,26 +129,19 @@ pub enum PlanError {
     Gripper(#[from] crate::gripper::GripperError),
 }
 
-/// Weights of the combined analytic score (they sum to 1). Calibrated in physics (PROTOCOLS §2,
-/// clutter of `random_urdfs` 000–699 and the hard set, μ = 0.5, 20 N): force closure of the
-/// estimated contact normals, how deep the fingers reach past the contacts, how narrow the
-/// grasp is relative to the opening and how level the closing axis is predict success; ε adds
-/// little beyond force closure (it is 0 for most single-view candidates, whose far side is
-/// unseen).
-const W_FORCE_CLOSURE: f32 = 0.3;
+/// Weights of the combined analytic score (they sum to 1). Calibrated in physics (PROTOCOLS §2:
+/// clutter of `random_urdfs` 000–699 and the hard set, μ = 0.5, 20 N grip), where random
+/// collision-free candidates were executed and each term checked against the outcome: how narrow
+/// the grasp is relative to the opening predicts success best; then force closure of the
+/// estimated contact normals, how deep the fingers reach past the contacts, a level closing axis
+/// and an approach from above. ε adds little beyond force closure (it is 0 for most single-view
+/// candidates, whose far side is unseen).
+const W_FORCE_CLOSURE: f32 = 0.2;
 const W_EPSILON: f32 = 0.05;
-const W_DEPTH: f32 = 0.2;
-const W_NARROW: f32 = 0.3;
-const W_LEVEL: f32 = 0.15;
-
-/// The level term: 1 when the closing axis lies parallel to the table, 0 when it stands
-/// upright. A tilted closing axis pinches an object between a top edge and a low side, and it
-/// squeezes out; 1 without a table.
-fn level(closing: &nalgebra::Vector3<f32>, scene: &GraspScene) -> f32 {
-    scene
-        .table
-        .map_or(1.0, |plane| 1.0 - closing.dot(&plane.normal).abs().min(1.0))
-}
+const W_DEPTH: f32 = 0.15;
+const W_NARROW: f32 = 0.4;
+const W_LEVEL: f32 = 0.1;
+const W_FROM_ABOVE: f32 = 0.1;
 
 /// The width term: 1 for a closed hand, 0 at the full opening. Wide grasps hold big (heavy)
 /// objects across long lever arms, or boxes across a diagonal, and slip far more often.
@@ -158,6 +151,28 @@ fn narrowness(width: f32, max_width: f32) -> f32 {
     } else {
         0.0
     }
+}
+
+/// The pose terms of a grasp against the table: (level, from above). Level is 1 when the
+/// closing axis lies parallel to the table and 0 when it stands upright (a tilted closing axis
+/// pinches an object between a top edge and a low side, and it squeezes out); from above is the
+/// cosine of the approach with straight down, 0 for sideways and upward approaches (whose path
+/// from the pre-grasp runs through the clutter). Both are 1 without a table.
+fn pose_terms(candidate: &Candidate, scene: &GraspScene) -> (f32, f32) {
+    let rotation = candidate.world_from_grasp.rotation;
+    scene.table.map_or((1.0, 1.0), |plane| {
+        let closing = (rotation * nalgebra::Vector3::y()).dot(&plane.normal);
+        let approach = (rotation * nalgebra::Vector3::x()).dot(&plane.normal);
+        (1.0 - closing.abs().min(1.0), (-approach).clamp(0.0, 1.0))
+    })
+}
+
+/// The terms that need no wrench hull, weighted.
+fn geometric_score(candidate: &Candidate, scene: &GraspScene, gripper: &Gripper) -> f32 {
+    let depth = (candidate.depth / (0.8 * gripper.finger_length)).clamp(0.0, 1.0);
+    let narrow = narrowness(candidate.width, gripper.max_width);
+    let (flat, above) = pose_terms(candidate, scene);
+    W_DEPTH * depth + W_NARROW * narrow + W_LEVEL * flat + W_FROM_ABOVE * above
 }
 
 /// Plans grasps on `scene`.
@@ -202,14 +217,7 @@ pub fn plan(
         .map(|c| {
             let fc = (1.0 - metrics::friction_needed(&c.contacts, &c.contact_normals) / max_fc)
                 .clamp(0.0, 1.0);
-            let depth = (c.depth / (0.8 * gripper.finger_length)).clamp(0.0, 1.0);
-            let narrow = narrowness(c.width, gripper.max_width);
-            let flat = level(
-                &(c.world_from_grasp.rotation * nalgebra::Vector3::y()),
-                scene,
-            );
-            (W_FORCE_CLOSURE * fc + W_DEPTH * depth + W_NARROW * narrow + W_LEVEL * flat)
-                / (W_FORCE_CLOSURE + W_DEPTH + W_NARROW + W_LEVEL)
+            (W_FORCE_CLOSURE * fc + geometric_score(c, scene, gripper)) / (1.0 - W_EPSILON)
         })
         .collect();
     let centres = object_centres(scene);
@@ -234,19 +242,9 @@ pub fn plan(
         } else {
             0.0
         };
-        let depth = (c.depth / (0.8 * gripper.finger_length)).clamp(0.0, 1.0);
-        let narrow = narrowness(c.width, gripper.max_width);
-        let flat = level(
-            &(c.world_from_grasp.rotation * nalgebra::Vector3::y()),
-            scene,
-        );
         (
             q,
-            W_FORCE_CLOSURE * fc
-                + W_EPSILON * eps
-                + W_DEPTH * depth
-                + W_NARROW * narrow
-                + W_LEVEL * flat,
+            W_FORCE_CLOSURE * fc + W_EPSILON * eps + geometric_score(c, scene, gripper),
         )
     };
 
@@ -439,6 +437,40 @@ mod tests {
             assert!(pair[0] <= pair[1] + 1e-6, "{heights:?}");
         }
         assert!(plan.grasps.iter().all(|g| g.learned.is_some()));
+    }
+
+    #[test]
+    fn narrow_level_top_down_grasps_score_higher() {
+        let scene = crate::candidate::tests::cube_scene();
+        let gripper = Gripper::franka_hand();
+        let plan = plan(&scene, &gripper, &PlanParams::default(), &camera(), None).unwrap();
+        let mut c = plan.grasps[0].candidate.clone();
+        // Top down (x = −z), closing along world x: level and from above.
+        let x = -nalgebra::Vector3::z();
+        let y = nalgebra::Vector3::x();
+        let rotation =
+            nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[
+                x,
+                y,
+                x.cross(&y),
+            ]));
+        c.world_from_grasp.rotation = nalgebra::UnitQuaternion::from_rotation_matrix(&rotation);
+        let (flat, above) = pose_terms(&c, &scene);
+        assert!((flat - 1.0).abs() < 1e-5 && (above - 1.0).abs() < 1e-5);
+        let top_down = geometric_score(&c, &scene, &gripper);
+        // Sideways (x = world x, closing along z): upright closing axis, not from above.
+        let rotation =
+            nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[
+                y,
+                nalgebra::Vector3::z(),
+                y.cross(&nalgebra::Vector3::z()),
+            ]));
+        c.world_from_grasp.rotation = nalgebra::UnitQuaternion::from_rotation_matrix(&rotation);
+        let (flat, above) = pose_terms(&c, &scene);
+        assert!(flat.abs() < 1e-5 && above.abs() < 1e-5, "{flat} {above}");
+        assert!(geometric_score(&c, &scene, &gripper) < top_down);
+        assert!(narrowness(0.02, 0.08) > narrowness(0.07, 0.08));
+        assert_eq!(narrowness(0.09, 0.08), 0.0);
     }
 
     #[test]

@@ -1,0 +1,95 @@
+"""``graspd-eval``: the evaluation protocols of PROTOCOLS.md from the command line.
+
+``graspd-eval grasps`` runs the grasp-success protocol (§2) and prints a table and one JSON line
+per ranking::
+
+    graspd-eval grasps --objects 700-999+hard --trials 300 --ranking all --clutter 5 --seed 7
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+__all__ = ["main"]
+
+RANKINGS = ("analytic", "random", "learned")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="graspd-eval", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    g = sub.add_parser("grasps", help="grasp success in physics (PROTOCOLS §2)")
+    g.add_argument("--objects", default="700-999+hard",
+                   help="object set: an index range of random_urdfs, 'hard', 'named', or a "
+                        "'+'-joined mix (default 700-999+hard)")
+    g.add_argument("--trials", type=int, default=300,
+                   help="attempts per ranking, at least (default 300)")
+    g.add_argument("--ranking", choices=[*RANKINGS, "all"], default="all")
+    g.add_argument("--clutter", type=int, default=5, help="objects per scene (default 5)")
+    g.add_argument("--seed", type=int, default=7)
+    g.add_argument("--retries", type=int, default=0,
+                   help="further grasps tried down the ranking after a failure (protocol: 3)")
+    g.add_argument("--max-attempts", type=int, default=None,
+                   help="attempts per scene (default 8 in clutter, 1 for single objects)")
+    g.add_argument("--num-samples", type=int, default=0,
+                   help="candidate draw of PlanGrasps (default: the server's)")
+    g.add_argument("--server-binary", type=Path, default=None,
+                   help="start this graspd binary (default: the repository's build)")
+    g.add_argument("--address", default=None,
+                   help="use a running server at HOST:PORT instead of starting one")
+    g.add_argument("--json-out", type=Path, default=None,
+                   help="also append the JSON lines to this file")
+    g.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    return parser
+
+
+def _grasps(args: argparse.Namespace) -> int:
+    from graspd.client import Client
+    from graspd.eval.grasps import HEADER, EvalConfig, evaluate, stderr_progress, summarise
+    from graspd.process import ServerProcess
+
+    if args.ranking == "all":
+        rankings: tuple[str, ...] = RANKINGS
+    elif args.ranking == "random":
+        rankings = ("random",)
+    else:
+        rankings = (args.ranking, "random")  # the baseline runs alongside, on the same scenes
+    config = EvalConfig(objects=args.objects, clutter=args.clutter, attempts=args.trials,
+                        rankings=rankings, seed=args.seed, retries=args.retries,
+                        max_attempts=args.max_attempts, num_samples=args.num_samples)
+    progress = None if args.quiet else stderr_progress
+    if args.address is not None:
+        with Client(args.address) as client:
+            records = evaluate(client, config, progress=progress)
+    else:
+        with ServerProcess(binary=args.server_binary) as server, server.client() as client:
+            records = evaluate(client, config, progress=progress)
+    rows = summarise(records, config)
+    print(f"grasp success, clutter {config.clutter}, objects {config.objects}, seed "
+          f"{config.seed}, retries {config.retries}")
+    print(HEADER)
+    for row in rows:
+        print(row.human())
+    lines = [json.dumps(row.row, sort_keys=False) for row in rows]
+    for line in lines:
+        print(line)
+    if args.json_out is not None:
+        with args.json_out.open("a") as out:
+            for line in lines:
+                out.write(line + "\n")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.command == "grasps":
+        return _grasps(args)
+    return 2  # pragma: no cover - argparse refuses unknown commands
+
+
+if __name__ == "__main__":
+    sys.exit(main())
