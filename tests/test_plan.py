@@ -167,3 +167,42 @@ def test_rerun_recording_of_a_call_changes_nothing(tmp_path, frame) -> None:  # 
     assert data[:4] == b"RRF2"
     for entity in [b"plan/0/input", b"plan/0/objects", b"plan/0/grasps", b"plan/0/table"]:
         assert entity in data
+
+
+def _cloud(points: np.ndarray) -> grasps_pb2.PointCloud:
+    return grasps_pb2.PointCloud(xyz=np.ascontiguousarray(points, "<f4").tobytes())
+
+
+def test_more_bad_input_and_empty_results(client: Client) -> None:
+    # An empty cloud and an all-NaN cloud are no grasps with the counts, not errors.
+    no_points = grasps_pb2.PlanGraspsRequest(point_cloud=_cloud(np.zeros((0, 3))))
+    empty = client.stub.PlanGrasps(no_points)
+    assert len(empty.grasps) == 0 and empty.counts.input_points == 0
+    nan = client.stub.PlanGrasps(grasps_pb2.PlanGraspsRequest(
+        point_cloud=_cloud(np.full((100, 3), np.nan))))
+    assert len(nan.grasps) == 0 and nan.counts.invalid_points == 100
+    cloud = _cloud(np.random.default_rng(0).uniform(-0.1, 0.1, (500, 3)) + np.array([0, 0, 0.5]))
+    k = grasps_pb2.CameraIntrinsics(width=4, height=2, fx=0, fy=385, cx=2, cy=1)
+    image = grasps_pb2.DepthImage(intrinsics=k, encoding=grasps_pb2.DEPTH_ENCODING_UINT16,
+                                  data=b"\0" * 16)
+    err = _raw(client, grasps_pb2.PlanGraspsRequest(depth_image=image))
+    assert err.code() == grpc.StatusCode.INVALID_ARGUMENT
+    assert err.details().startswith("depth_image.intrinsics.fx:")
+    inverted = geometry_pb2.Box3(min=geometry_pb2.Vector3(x=1, y=0, z=0),
+                                 max=geometry_pb2.Vector3(x=0, y=1, z=1))
+    err = _raw(client, grasps_pb2.PlanGraspsRequest(point_cloud=cloud, workspace_in_world=inverted))
+    assert err.code() == grpc.StatusCode.INVALID_ARGUMENT
+    assert err.details().startswith("workspace_in_world:")
+    negative = grasps_pb2.GripperGeometry(max_width=0.08, finger_length=-0.05, finger_width=0.02,
+                                          finger_thickness=0.01, palm_depth=0.05, palm_width=0.05,
+                                          flange_to_tcp=0.1)
+    err = _raw(client, grasps_pb2.PlanGraspsRequest(point_cloud=cloud, gripper_geometry=negative))
+    assert err.code() == grpc.StatusCode.INVALID_ARGUMENT
+    assert err.details().startswith("gripper_geometry.finger_length:")
+    depth = grasps_pb2.DepthImage(
+        intrinsics=grasps_pb2.CameraIntrinsics(width=4, height=2, fx=385, fy=385, cx=2, cy=1),
+        encoding=grasps_pb2.DEPTH_ENCODING_UINT16, data=np.full(8, 500, "<u2").tobytes())
+    mask = grasps_pb2.ImageMask(width=3, height=2, data=b"\1" * 6)
+    err = _raw(client, grasps_pb2.PlanGraspsRequest(depth_image=depth, mask=mask))
+    assert err.code() == grpc.StatusCode.INVALID_ARGUMENT
+    assert err.details().startswith("mask.")
