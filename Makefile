@@ -85,7 +85,7 @@ train-policy: $(STAMP)
 	$(PY) -m graspd.rl.train --run runs/grasp_lift --export models
 
 bench-policy: $(STAMP)
-	$(CARGO) bench -p graspd --bench rpc -- --models-dir models --policy grasp_lift
+	$(CARGO) bench -p graspd --bench rpc -- --models-dir $(CURDIR)/models --policy grasp_lift
 
 clean:
 	$(CARGO) clean
