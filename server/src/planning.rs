@@ -103,6 +103,9 @@ pub enum PlanningError {
     /// The planner refused.
     #[error(transparent)]
     Plan(#[from] graspd_grasp::PlanError),
+    /// The perceived scene did not make a grasp scene (a broken invariant, not bad input).
+    #[error(transparent)]
+    Scene(#[from] graspd_grasp::scene::SceneError),
 }
 
 /// The TCP relative to the grasp frame for a gripper at fingertip depth `depth`.
@@ -165,8 +168,7 @@ pub fn plan(
         normal: p.normal.into_inner(),
         d: p.d,
     });
-    let mut grasp_scene = GraspScene::new(scene.points().to_vec(), normals, labels, table)
-        .map_err(|err| graspd_grasp::PlanError::Scorer(err.to_string()))?;
+    let mut grasp_scene = GraspScene::new(scene.points().to_vec(), normals, labels, table)?;
     grasp_scene.sample_from = Some(sample_from);
     timings.push(("index", start.elapsed()));
 
@@ -185,6 +187,8 @@ pub fn plan(
     timings.extend(planning.stages.iter().copied());
 
     let start = Instant::now();
+    // The robot's chain with this gripper's TCP, once per call.
+    let reach_chain = reach.as_ref().map(|reach| tcp_chain(reach, &gripper));
     let mut grasps = Vec::new();
     let mut unreachable = 0_u32;
     for grasp in planning.grasps {
@@ -195,15 +199,18 @@ pub fn plan(
         let world_from_tcp = world_from_grasp * grasp_from_tcp(&gripper, grasp.candidate.depth);
         let world_from_flange =
             world_from_tcp * Translation3::new(0.0, 0.0, -f64::from(gripper.flange_to_tcp));
-        let reach_out = match &reach {
-            None => None,
-            Some(reach) => match reach_path(reach, &gripper, &world_from_tcp) {
+        let reach_out = match (&reach, &reach_chain) {
+            (Some(reach), Some(chain)) => match chain
+                .as_ref()
+                .and_then(|chain| reach_path(reach, chain, &world_from_tcp))
+            {
                 Some(out) => Some(out),
                 None => {
                     unreachable += 1;
                     continue;
                 }
             },
+            _ => None,
         };
         grasps.push(GraspOut {
             grasp,
@@ -232,13 +239,9 @@ pub fn plan(
 /// Largest joint step allowed between consecutive waypoints (no branch flips), radians.
 const MAX_JOINT_STEP: f64 = 0.35;
 
-/// IK along pre-grasp → grasp → lift with continuity; `None` when any waypoint fails.
-fn reach_path(
-    reach: &Reach,
-    gripper: &Gripper,
-    world_from_tcp: &Isometry3<f64>,
-) -> Option<ReachOut> {
-    let chain: Chain = reach
+/// The robot's chain with the gripper's TCP on its flange (`None`: the offset is unusable).
+fn tcp_chain(reach: &Reach, gripper: &Gripper) -> Option<Chain> {
+    reach
         .robot
         .chain
         .clone()
@@ -247,7 +250,11 @@ fn reach_path(
             0.0,
             f64::from(gripper.flange_to_tcp),
         ))
-        .ok()?;
+        .ok()
+}
+
+/// IK along pre-grasp → grasp → lift with continuity; `None` when any waypoint fails.
+fn reach_path(reach: &Reach, chain: &Chain, world_from_tcp: &Isometry3<f64>) -> Option<ReachOut> {
     let base_from_world = reach.world_from_base.inverse();
     let base_from_tcp = base_from_world * world_from_tcp;
     let approach_in_base = base_from_tcp.rotation * Vector3::z();
@@ -280,7 +287,7 @@ fn reach_path(
             seed: path.last().cloned(),
             rng_seed: 0,
         };
-        let solution = graspd_kinematics::solve(&chain, target, &request)
+        let solution = graspd_kinematics::solve(chain, target, &request)
             .ok()?
             .solutions
             .into_iter()

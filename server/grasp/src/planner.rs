@@ -317,9 +317,7 @@ pub fn plan(
         })
         .collect();
     counts.kept = grasps.len() as u32;
-    counts.suppressed = (scored.len() as u32)
-        .saturating_sub(counts.kept)
-        .min(scored.len() as u32);
+    counts.suppressed = (scored.len() as u32).saturating_sub(counts.kept);
     Ok(Planning {
         grasps,
         counts,

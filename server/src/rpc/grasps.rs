@@ -39,6 +39,7 @@ fn planning_status(err: PlanningError) -> Status {
             Status::failed_precondition(err.to_string())
         }
         PlanningError::Plan(err) => Status::internal(err.to_string()),
+        PlanningError::Scene(err) => Status::internal(err.to_string()),
     }
 }
 
@@ -150,7 +151,11 @@ fn perception_params(
     Ok(params)
 }
 
-fn plan_params(request: &pb::PlanGraspsRequest, has_model: bool) -> Result<PlanParams, Status> {
+fn plan_params(
+    request: &pb::PlanGraspsRequest,
+    workspace: Option<&Aabb>,
+    has_model: bool,
+) -> Result<PlanParams, Status> {
     let defaults = SamplerParams::default();
     let g = request.grasp.unwrap_or_default();
     if g.num_samples > MAX_SAMPLES {
@@ -189,12 +194,7 @@ fn plan_params(request: &pb::PlanGraspsRequest, has_model: bool) -> Result<PlanP
             Some((direction.cast::<f32>(), angle as f32))
         }
     };
-    let workspace = request
-        .workspace_in_world
-        .as_ref()
-        .map(|b| aabb("workspace_in_world", b))
-        .transpose()?
-        .map(|b| (b.min, b.max));
+    let workspace = workspace.map(|b| (b.min, b.max));
     let nms = NmsParams::default();
     let ranking = match pb::Ranking::try_from(request.ranking) {
         Ok(pb::Ranking::Auto) if has_model => Ranking::Learned,
@@ -293,7 +293,7 @@ pub async fn plan_grasps(
         // Without the camera pose "up" is unknown: take the dominant plane at any tilt.
         perception.plane_max_tilt = std::f32::consts::FRAC_PI_2;
     }
-    let plan = plan_params(&request, scorer.is_some())?;
+    let plan = plan_params(&request, workspace.as_ref(), scorer.is_some())?;
     if plan.ranking == Ranking::Learned && scorer.is_none() {
         return Err(Status::failed_precondition(
             "ranking: LEARNED needs a grasp-quality model and none is loaded (see ListModels)",
