@@ -120,11 +120,14 @@ def server():  # type: ignore[no-untyped-def]
 
 
 def test_tiny_end_to_end_evaluation(server, capsys) -> None:  # type: ignore[no-untyped-def]
+    """The CI smoke run of the protocol: 10 single-object trials of the hard set in physics,
+    analytic against the random baseline on the same scenes, with the protocol's 3 retries."""
     pytest.importorskip("pybullet")
     from graspd.eval.cli import main
 
-    code = main(["grasps", "--objects", "hard", "--trials", "2", "--ranking", "analytic",
-                 "--clutter", "2", "--max-attempts", "2", "--seed", "1", "--retries", "1",
+    trials = 10
+    code = main(["grasps", "--objects", "hard", "--trials", str(trials), "--ranking", "analytic",
+                 "--clutter", "1", "--seed", "7", "--retries", "3",
                  "--address", server.address, "--quiet"])
     assert code == 0
     out = capsys.readouterr().out
@@ -132,11 +135,30 @@ def test_tiny_end_to_end_evaluation(server, capsys) -> None:  # type: ignore[no-
     assert [r["ranking"] for r in rows] == ["analytic", "random"]
     for row in rows:
         assert row.keys() >= ROW_KEYS
-        assert row["protocol"] == "grasp" and row["clutter"] == 2 and row["retries"] == 1
-        assert row["trials"] >= 2
+        assert row["protocol"] == "grasp" and row["objects"] == "hard"
+        assert row["clutter"] == 1 and row["retries"] == 3 and row["seed"] == 7
+        # Single objects: one attempt per scene, so exactly `trials` scenes and attempts.
+        assert row["trials"] == trials and row["scenes"] == trials
+        successes = round(row["success"] * trials)
+        assert row["success"] == successes / trials
         lo, hi = row["ci95"]
         assert 0.0 <= lo <= row["success"] <= hi <= 1.0
-        assert 0.0 <= row["cleared"] <= 1.0
-        assert row["vs_random_ci95"][0] <= row["vs_random_ci95"][1]
-    assert rows[1]["vs_random"] == 0.0
-    assert "ranking" in out.splitlines()[1]
+        assert (lo, hi) == pytest.approx(wilson(successes, trials), abs=1e-4)
+        # The headline is the first attempt; the retries can only add successes.
+        assert row["success"] <= row["success_with_retries"] <= 1.0
+        rlo, rhi = row["success_with_retries_ci95"]
+        assert rlo <= row["success_with_retries"] <= rhi
+        # One object per scene: it is cleared exactly when some grasp of the attempt held it.
+        assert row["cleared"] == row["success_with_retries"]
+        # Every failed first attempt is counted under one reason.
+        assert sum(row["failures"].values()) == trials - successes
+        assert row["vs_random_method"] == "newcombe paired (per scene-attempt)"
+        assert row["vs_random_ci95"][0] <= row["vs_random"] <= row["vs_random_ci95"][1]
+    analytic, random = rows
+    assert analytic["vs_random"] == pytest.approx(analytic["success"] - random["success"])
+    assert random["vs_random"] == 0.0
+    # Real physics ran: some grasp lifted and held an object.
+    assert analytic["success_with_retries"] > 0.0
+    lines = out.splitlines()
+    assert lines[0].startswith("grasp success, clutter 1, objects hard, seed 7, retries 3")
+    assert "ranking" in lines[1]

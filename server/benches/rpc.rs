@@ -35,6 +35,36 @@ fn arg(name: &str) -> Option<String> {
         .and_then(|i| args.get(i + 1).cloned())
 }
 
+/// The floor: a 100-byte message echoed over loopback TCP between the same two runtimes.
+async fn tcp_floor(
+    addr: std::net::SocketAddr,
+    calls: usize,
+) -> anyhow::Result<(String, f64, f64, String)> {
+    use tokio::io::{AsyncReadExt as _, AsyncWriteExt as _};
+    let mut socket = tokio::net::TcpStream::connect(addr).await?;
+    socket.set_nodelay(true)?;
+    let message = [7_u8; 100];
+    let mut answer = [0_u8; 100];
+    let mut us = Vec::with_capacity(calls);
+    for i in 0..calls + 100 {
+        let start = Instant::now();
+        socket.write_all(&message).await?;
+        socket.read_exact(&mut answer).await?;
+        if i >= 100 {
+            us.push(start.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    let (p50, p99, _) = stats(us);
+    Ok((
+        "TCP echo (floor)".to_owned(),
+        p50,
+        p99,
+        format!(
+            r#"{{"protocol":"loopback_floor","transport":"tcp echo, 100 B","calls":{calls},"p50_us":{p50:.1},"p99_us":{p99:.1}}}"#
+        ),
+    ))
+}
+
 async fn ik_targets(client: &mut GraspPlannerClient<Channel>, n: usize) -> Vec<pb::Pose> {
     // FK of a deterministic spread of configurations within the UR5e's limits.
     let configurations = (0..n)
@@ -64,7 +94,78 @@ async fn ik_targets(client: &mut GraspPlannerClient<Channel>, n: usize) -> Vec<p
         .collect()
 }
 
-#[tokio::main]
+/// The server's two addresses: gRPC, and a plain TCP echo on the same runtime (the floor).
+struct Served {
+    grpc: std::net::SocketAddr,
+    echo: std::net::SocketAddr,
+    stop: tokio::sync::oneshot::Sender<()>,
+    thread: std::thread::JoinHandle<()>,
+}
+
+/// Echoes every read back on each connection: the loopback round trip with no HTTP/2 or gRPC.
+async fn echo(listener: tokio::net::TcpListener) {
+    use tokio::io::{AsyncReadExt as _, AsyncWriteExt as _};
+    while let Ok((mut socket, _)) = listener.accept().await {
+        let _ = socket.set_nodelay(true);
+        tokio::spawn(async move {
+            let mut buffer = [0_u8; 256];
+            while let Ok(n) = socket.read(&mut buffer).await {
+                if n == 0 || socket.write_all(&buffer[..n]).await.is_err() {
+                    break;
+                }
+            }
+        });
+    }
+}
+
+/// Starts the server on its own multi-threaded runtime and thread, as a separate process would
+/// have it: the client's runtime below never shares a worker with it.
+fn start_server(config: Config) -> anyhow::Result<Served> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    let listener = std::net::TcpListener::bind("127.0.0.1:0")?;
+    listener.set_nonblocking(true)?;
+    let grpc = listener.local_addr()?;
+    let echo_listener = std::net::TcpListener::bind("127.0.0.1:0")?;
+    echo_listener.set_nonblocking(true)?;
+    let echo_addr = echo_listener.local_addr()?;
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let thread = std::thread::Builder::new()
+        .name("server".into())
+        .spawn(move || {
+            let served = runtime.block_on(async move {
+                tokio::spawn(echo(tokio::net::TcpListener::from_std(echo_listener)?));
+                let listener = tokio::net::TcpListener::from_std(listener)?;
+                graspd::server::serve_on(config, listener, async {
+                    let _ = stop_rx.await;
+                })
+                .await
+            });
+            if let Err(err) = served {
+                eprintln!("server failed: {err:#}");
+            }
+        })?;
+    Ok(Served {
+        grpc,
+        echo: echo_addr,
+        stop: stop_tx,
+        thread,
+    })
+}
+
+/// Sleeps until `due` with the OS's high-resolution timer (tokio's timer wheel rounds to whole
+/// milliseconds, too coarse to pace a 1 kHz loop).
+fn sleep_until(due: Instant) {
+    let now = Instant::now();
+    if due > now {
+        std::thread::sleep(due - now);
+    }
+}
+
+// The client runs alone on one thread, like a robot cell's control process.
+#[tokio::main(flavor = "current_thread")]
 async fn main() -> anyhow::Result<()> {
     let calls: usize = arg("--calls").and_then(|c| c.parse().ok()).unwrap_or(2000);
     let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
@@ -77,14 +178,11 @@ async fn main() -> anyhow::Result<()> {
         log_level: "warn".into(),
         ..Config::default()
     };
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-    let addr = listener.local_addr()?;
-    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(graspd::server::serve_on(config, listener, async {
-        let _ = stop_rx.await;
-    }));
+    let server = start_server(config)?;
+    let addr = server.grpc;
     let channel = loop {
         if let Ok(channel) = Channel::from_shared(format!("http://{addr}"))?
+            .tcp_nodelay(true)
             .connect()
             .await
         {
@@ -92,8 +190,8 @@ async fn main() -> anyhow::Result<()> {
         }
         tokio::time::sleep(Duration::from_millis(20)).await;
     };
+    let mut rows = vec![tcp_floor(server.echo, calls).await?];
     let mut client = GraspPlannerClient::new(channel).max_decoding_message_size(64 << 20);
-    let mut rows = Vec::new();
 
     // SolveIK, one target per call.
     let targets = ik_targets(&mut client, 1000).await;
@@ -154,14 +252,17 @@ async fn main() -> anyhow::Result<()> {
             client.step_policy(request.clone()).await?;
         }
         let mut us = Vec::with_capacity(calls);
+        let mut inference = Vec::with_capacity(calls);
         for _ in 0..calls {
             let start = Instant::now();
-            client.step_policy(request.clone()).await?;
+            let answer = client.step_policy(request.clone()).await?;
             us.push(start.elapsed().as_secs_f64() * 1e6);
+            inference.push(f64::from(answer.into_inner().inference_us));
         }
         let (p50, p99, _) = stats(us);
+        let inference_p50 = stats(inference).0;
         rows.push(("StepPolicy".to_owned(), p50, p99, format!(
-            r#"{{"protocol":"policy","rpc":"StepPolicy","model":"{policy}","calls":{calls},"p50_us":{p50:.1},"p99_us":{p99:.1},"missed_ticks":0}}"#
+            r#"{{"protocol":"policy","rpc":"StepPolicy","model":"{policy}","calls":{calls},"p50_us":{p50:.1},"p99_us":{p99:.1},"missed_ticks":0,"inference_p50_us":{inference_p50:.0}}}"#
         )));
 
         // StreamPolicy paced at 1 kHz for 10 s: a tick is missed when its answer is not back
@@ -173,12 +274,13 @@ async fn main() -> anyhow::Result<()> {
             .await?
             .into_inner();
         let mut us = Vec::with_capacity(ticks as usize);
+        let mut inference = Vec::with_capacity(ticks as usize);
         let mut missed = 0_u64;
         let period = Duration::from_millis(1);
         let start = Instant::now();
         for sequence in 0..ticks {
             let due = start + period * sequence as u32;
-            tokio::time::sleep_until(due.into()).await;
+            sleep_until(due);
             let sent = Instant::now();
             tx.send(pb::PolicyStreamRequest {
                 model: if sequence == 0 {
@@ -195,6 +297,7 @@ async fn main() -> anyhow::Result<()> {
                 .await?
                 .ok_or_else(|| anyhow::anyhow!("stream ended"))?;
             assert_eq!(answer.sequence, sequence);
+            inference.push(f64::from(answer.inference_us));
             let now = Instant::now();
             us.push((now - sent).as_secs_f64() * 1e6);
             if now > due + period {
@@ -203,8 +306,9 @@ async fn main() -> anyhow::Result<()> {
         }
         drop(tx);
         let (p50, p99, _) = stats(us);
+        let inference_p50 = stats(inference).0;
         rows.push((format!("StreamPolicy 1 kHz, {missed} missed"), p50, p99, format!(
-            r#"{{"protocol":"policy","rpc":"StreamPolicy","model":"{policy}","calls":{ticks},"p50_us":{p50:.1},"p99_us":{p99:.1},"missed_ticks":{missed}}}"#
+            r#"{{"protocol":"policy","rpc":"StreamPolicy","model":"{policy}","calls":{ticks},"p50_us":{p50:.1},"p99_us":{p99:.1},"missed_ticks":{missed},"inference_p50_us":{inference_p50:.0}}}"#
         )));
     } else {
         rows.push((
@@ -215,8 +319,10 @@ async fn main() -> anyhow::Result<()> {
         ));
     }
 
-    let _ = stop_tx.send(());
-    let _ = server.await;
+    // The server drains open connections for its grace period: close ours first.
+    drop(client);
+    let _ = server.stop.send(());
+    let _ = server.thread.join();
     use std::io::Write as _;
     let mut out = std::io::stdout().lock();
     writeln!(

@@ -10,6 +10,7 @@ use anyhow::Context as _;
 use tokio::net::TcpListener;
 use tonic::codec::CompressionEncoding;
 use tonic::transport::Server;
+use tonic::transport::server::TcpIncoming;
 
 use crate::config::Config;
 use crate::inspect::Inspector;
@@ -122,7 +123,9 @@ pub async fn serve_on(
         .add_service(reflection_v1alpha)
         .add_service(planner_service)
         .serve_with_incoming_shutdown(
-            tokio_stream::wrappers::TcpListenerStream::new(listener),
+            // Answers are small frames written back to back: without TCP_NODELAY, Nagle holds
+            // the trailers of a unary answer until the client acknowledges its data.
+            TcpIncoming::from(listener).with_nodelay(Some(true)),
             on_signal,
         );
     let grace_timer = async move {

@@ -110,14 +110,13 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
         policy::step_policy(&self.models, request.get_ref()).map(Response::new)
     }
 
-    type StreamPolicyStream =
-        tokio_stream::wrappers::ReceiverStream<Result<pb::PolicyStreamResponse, Status>>;
+    type StreamPolicyStream = policy::PolicySession;
 
     async fn stream_policy(
         &self,
         request: Request<Streaming<pb::PolicyStreamRequest>>,
     ) -> Result<Response<Self::StreamPolicyStream>, Status> {
-        Ok(Response::new(policy::stream_policy(
+        Ok(Response::new(policy::PolicySession::new(
             Arc::clone(&self.models),
             request.into_inner(),
         )))

@@ -1,18 +1,17 @@
 //! Handlers of policy serving: StepPolicy (a batch of observations → actions) and StreamPolicy
 //! (one control loop on a bidirectional stream), both through the learned module.
 
+use std::pin::Pin;
 use std::sync::Arc;
+use std::task::{Context, Poll, ready};
 use std::time::Instant;
 
-use tokio_stream::StreamExt as _;
+use tokio_stream::Stream;
 use tonic::{Status, Streaming};
 
 use super::pb;
 use super::status::invalid;
 use crate::learned::{ModelKind, ModelRegistry, model::LoadedModel};
-
-/// Answers in flight on one stream before the server waits for the client to read.
-const STREAM_BUFFER: usize = 16;
 
 /// The policy of this name, or NOT_FOUND listing the loaded ones.
 fn policy(models: &ModelRegistry, name: &str) -> Result<Arc<LoadedModel>, Status> {
@@ -101,31 +100,52 @@ pub fn step_policy(
     })
 }
 
-/// StreamPolicy: answers each observation in order; the first message names the model. A
-/// client that goes away ends the session; the server goes on serving others.
-pub fn stream_policy(
+/// StreamPolicy: one control loop's session. Each observation is answered in order, inside
+/// the poll of the answer stream itself (no task or channel between them, so an answer leaves in
+/// the same wake-up that read its observation); the first message names the model. The session
+/// ends after the first error it answers, and when the client goes away (the server goes on
+/// serving others).
+pub struct PolicySession {
     models: Arc<ModelRegistry>,
-    mut inbound: Streaming<pb::PolicyStreamRequest>,
-) -> tokio_stream::wrappers::ReceiverStream<Result<pb::PolicyStreamResponse, Status>> {
-    let (tx, rx) = tokio::sync::mpsc::channel(STREAM_BUFFER);
-    let session = async move {
-        let mut model: Option<Arc<LoadedModel>> = None;
-        while let Some(message) = inbound.next().await {
-            let answer = match message {
-                Err(status) => {
-                    tracing::debug!(%status, "policy stream ended by the client");
-                    break;
-                }
-                Ok(request) => step_stream(&models, &mut model, &request),
-            };
-            let failed = answer.is_err();
-            if tx.send(answer).await.is_err() || failed {
-                break;
+    inbound: Streaming<pb::PolicyStreamRequest>,
+    model: Option<Arc<LoadedModel>>,
+    ended: bool,
+}
+
+impl PolicySession {
+    /// A session reading observations from `inbound`.
+    pub fn new(models: Arc<ModelRegistry>, inbound: Streaming<pb::PolicyStreamRequest>) -> Self {
+        Self {
+            models,
+            inbound,
+            model: None,
+            ended: false,
+        }
+    }
+}
+
+impl Stream for PolicySession {
+    type Item = Result<pb::PolicyStreamResponse, Status>;
+
+    fn poll_next(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Option<Self::Item>> {
+        if self.ended {
+            return Poll::Ready(None);
+        }
+        let this = &mut *self;
+        match ready!(Pin::new(&mut this.inbound).poll_next(cx)) {
+            None => Poll::Ready(None),
+            Some(Err(status)) => {
+                tracing::debug!(%status, "policy stream ended by the client");
+                this.ended = true;
+                Poll::Ready(None)
+            }
+            Some(Ok(request)) => {
+                let answer = step_stream(&this.models, &mut this.model, &request);
+                this.ended = answer.is_err();
+                Poll::Ready(Some(answer))
             }
         }
-    };
-    tokio::spawn(session);
-    tokio_stream::wrappers::ReceiverStream::new(rx)
+    }
 }
 
 fn step_stream(
