@@ -2,7 +2,8 @@
 //! for one UR5e target per call and for batches of 1000, StepPolicy unary, and StreamPolicy
 //! paced at 1 kHz. Prints a table, then one JSON object per row.
 //!
-//! `cargo bench -p graspd --bench rpc -- [--policy NAME] [--models-dir DIR] [--calls N]`
+//! `cargo bench -p graspd --bench rpc -- [--policy NAME] [--models-dir DIR] [--calls N]
+//! [--torch-threads N]`
 
 // A benchmark harness, not library code: a failed call should stop it loudly.
 #![allow(clippy::indexing_slicing, clippy::expect_used, missing_docs)]
@@ -169,11 +170,16 @@ fn sleep_until(due: Instant) {
 async fn main() -> anyhow::Result<()> {
     let calls: usize = arg("--calls").and_then(|c| c.parse().ok()).unwrap_or(2000);
     let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let models_dir = arg("--models-dir").map_or_else(|| repo.join("models/testdata"), Into::into);
+    let models_dir: std::path::PathBuf =
+        arg("--models-dir").map_or_else(|| repo.join("models/testdata"), Into::into);
     let policy = arg("--policy").unwrap_or_else(|| "affine".to_owned());
+    let torch_threads: usize = arg("--torch-threads")
+        .and_then(|t| t.parse().ok())
+        .unwrap_or(1);
     let config = Config {
         metrics_listen: None,
-        models_dir,
+        torch_threads,
+        models_dir: models_dir.clone(),
         robots_dir: repo.join("robots"),
         log_level: "warn".into(),
         ..Config::default()
@@ -264,6 +270,34 @@ async fn main() -> anyhow::Result<()> {
         rows.push(("StepPolicy".to_owned(), p50, p99, format!(
             r#"{{"protocol":"policy","rpc":"StepPolicy","model":"{policy}","calls":{calls},"p50_us":{p50:.1},"p99_us":{p99:.1},"missed_ticks":0,"inference_p50_us":{inference_p50:.0}}}"#
         )));
+
+        // The same forward pass in this process, no RPC: back to back, and after each 1 ms of
+        // sleep as a 1 kHz loop has it. The gap's cost is the machine's (a virtual CPU that
+        // idles comes back with cold caches), and every paced figure below carries it.
+        graspd::learned::set_cpu_threads(torch_threads);
+        let registry = graspd::learned::ModelRegistry::load_dir(&models_dir, tch::Device::Cpu)?;
+        let loaded = registry
+            .get(&policy)
+            .ok_or_else(|| anyhow::anyhow!("no {policy}"))?;
+        for (label, gap) in [
+            ("back to back", None),
+            ("after 1 ms idle", Some(Duration::from_millis(1))),
+        ] {
+            let mut us = Vec::with_capacity(calls);
+            for _ in 0..calls {
+                if let Some(gap) = gap {
+                    std::thread::sleep(gap);
+                }
+                let start = Instant::now();
+                loaded.model.forward("observations", &obs, 1, obs.len())?;
+                us.push(start.elapsed().as_secs_f64() * 1e6);
+            }
+            let (p50, p99, _) = stats(us);
+            let gap_us = gap.map_or(0, |g| g.as_micros());
+            rows.push((format!("forward in-process, {label}"), p50, p99, format!(
+                r#"{{"protocol":"policy","rpc":"none (in-process forward)","model":"{policy}","gap_us":{gap_us},"calls":{calls},"p50_us":{p50:.1},"p99_us":{p99:.1},"missed_ticks":0}}"#
+            )));
+        }
 
         // StreamPolicy paced at 1 kHz for 10 s: a tick is missed when its answer is not back
         // before the next tick is due.

@@ -8,6 +8,9 @@ pub mod model;
 pub use manifest::{Manifest, ModelKind};
 pub use model::{ModelRegistry, TorchModel};
 
+use std::cell::Cell;
+use std::sync::atomic::{AtomicI32, Ordering};
+
 use crate::config::DeviceChoice;
 
 /// What can go wrong loading or running a model.
@@ -57,9 +60,33 @@ pub fn cuda_available() -> bool {
     tch::Cuda::is_available()
 }
 
-/// Sets libtorch's intra-op thread count for CPU inference.
+/// libtorch's intra-op thread count for CPU inference, as configured (0: not yet configured).
+static CPU_THREADS: AtomicI32 = AtomicI32::new(0);
+
+thread_local! {
+    /// The count this thread last applied: libtorch keeps it per calling thread, so a runtime
+    /// worker that was never told runs small models on every core, several times slower.
+    static APPLIED_THREADS: Cell<i32> = const { Cell::new(0) };
+}
+
+/// Sets libtorch's intra-op thread count for CPU inference, on this thread now and on every
+/// other thread at its next forward pass.
 pub fn set_cpu_threads(threads: usize) {
-    tch::set_num_threads(i32::try_from(threads).unwrap_or(i32::MAX));
+    CPU_THREADS.store(
+        i32::try_from(threads).unwrap_or(i32::MAX),
+        Ordering::Relaxed,
+    );
+    apply_cpu_threads();
+}
+
+/// Applies the configured count on the calling thread if it has not been yet (a thread-local
+/// read when it has).
+fn apply_cpu_threads() {
+    let threads = CPU_THREADS.load(Ordering::Relaxed);
+    if threads > 0 && APPLIED_THREADS.get() != threads {
+        tch::set_num_threads(threads);
+        APPLIED_THREADS.set(threads);
+    }
 }
 
 /// Resolves the configured device: `auto` picks CUDA when available.

@@ -65,6 +65,7 @@ impl TorchModel {
             i64::try_from(rows).unwrap_or(i64::MAX),
             i64::try_from(cols).unwrap_or(i64::MAX),
         ];
+        super::apply_cpu_threads();
         let output = tch::no_grad(|| -> Result<tch::Tensor, tch::TchError> {
             let batch = tch::Tensor::f_from_slice(input)?
                 .f_reshape(shape)?
