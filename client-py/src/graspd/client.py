@@ -133,7 +133,7 @@ def _poses(matrices: npt.ArrayLike, name: str) -> list[object]:
 @dataclass(frozen=True)
 class Grasp:
     """One planned grasp. Poses are 4x4 matrices; the grasp frame has x = approach, y = closing
-    axis, origin at the contacts' midpoint."""
+    axis, origin centred between the fingers at the contacts' depth."""
 
     pose_in_world: npt.NDArray[np.float64]
     pose_in_camera: npt.NDArray[np.float64]

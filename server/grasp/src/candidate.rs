@@ -19,12 +19,16 @@ pub enum Source {
     Antipodal,
     /// From a surface point's normal as the approach (GPD-style).
     NormalAligned,
+    /// Closing along a surface point's normal, approaching across it (GPD's rotations about
+    /// the curvature axis): thin objects seen from one face get grasps across their thickness.
+    AlongNormal,
 }
 
 /// A collision-free, non-empty hand placement.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Candidate {
-    /// The grasp frame in the world: origin at the contacts' midpoint, x approach, y closing.
+    /// The grasp frame in the world: x approach, y closing; origin centred between the fingers
+    /// on their mid-plane, at the contacts' depth along the approach.
     pub world_from_grasp: Isometry3<f32>,
     /// Opening at the contacts.
     pub width: f32,
@@ -262,11 +266,16 @@ pub fn place(
                 (ortho_a, ortho_b)
             }
         };
+        // The grasp frame is the checked hand's: centred between the fingers (y = shift) and on
+        // their mid-plane (z = 0), at the contacts' depth along the approach. (The contacts'
+        // own midpoint can sit off the mid-plane by up to half a finger width; a frame there
+        // would move the hand away from where it was checked, into the table.)
         let midpoint = Point3::from((a.coords + b.coords) / 2.0);
         let x_of_mid = (rotation.inverse() * (midpoint - origin)).x;
+        let centre = origin + rotation * Vector3::new(x_of_mid, shift, 0.0);
         return Ok(Candidate {
             world_from_grasp: Isometry3::from_parts(
-                Translation3::from(midpoint.coords),
+                Translation3::from(centre.coords),
                 UnitQuaternion::from_rotation_matrix(rotation),
             ),
             width,

@@ -4,8 +4,8 @@
 //! wrench space volume), a pluggable learned scorer, and SE(3) non-maximum suppression.
 //!
 //! Frames: scene points, normals and grasp poses are in the world frame. The grasp frame has its
-//! origin at the midpoint of the two contacts, x = approach (palm → object), y = closing axis,
-//! z = x × y.
+//! origin centred between the fingers on their mid-plane, at the contacts' depth; x = approach
+//! (palm → object), y = closing axis, z = x × y.
 
 pub mod candidate;
 pub mod gripper;

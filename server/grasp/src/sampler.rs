@@ -1,7 +1,8 @@
 //! Candidate generation: surface points drawn by seed; from each, normal-aligned hand frames
-//! (approach against the normal, several rotations about it, as GPD searches) and antipodal
-//! frames (closing along the line to an opposite surface point inside the friction cone, several
-//! approaches about that line). Every frame goes through the hand-placement check; work is split
+//! (approach against the normal, several rotations about it, as GPD searches), frames closing
+//! along an upright face's normal from above (thin walls and plates whose far face is unseen) and
+//! antipodal frames (closing along the line to an opposite surface point inside the friction
+//! cone, several approaches about that line). Every frame goes through the hand-placement check; work is split
 //! over threads and the result does not depend on how.
 
 use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
@@ -84,8 +85,12 @@ pub struct Sampled {
 }
 
 impl Sampled {
+    /// Counts one frame's outcome (a frame outside the approach cone is counted as such, not
+    /// as evaluated).
     fn record(&mut self, outcome: Result<Candidate, Rejection>) {
-        self.evaluated += 1;
+        if !matches!(outcome, Err(Rejection::Approach)) {
+            self.evaluated += 1;
+        }
         match outcome {
             Ok(candidate) => self.candidates.push(candidate),
             Err(Rejection::Collided) => self.collided += 1,
@@ -157,6 +162,7 @@ pub fn sample(
         ..placement
     };
     let cone_cos = 1.0 / (1.0 + params.friction * params.friction).sqrt();
+    let up = scene.table.map_or(Vector3::z(), |table| table.normal);
     picks
         .par_iter()
         .map_init(Scratch::default, |scratch, &index| {
@@ -192,43 +198,59 @@ pub fn sample(
             } else {
                 out.approach_rejected += rotations as u32;
             }
+            // Closing along the normal of an upright face, approaching from above, turned up to
+            // 45° either way about the closing axis: a thin wall or plate seen from one face.
+            // Only thin spans are kept: on a thick object the far finger would sit in volume
+            // the camera never saw.
+            if n.dot(&up).abs() < UPRIGHT_FACE {
+                let along = rotations.div_ceil(2);
+                for k in 0..along {
+                    let theta =
+                        std::f32::consts::FRAC_PI_2 * ((k as f32 + 0.5) / along as f32 - 0.5);
+                    let Some(x) = approach_about(&p, &n, &(p + up), theta) else {
+                        continue;
+                    };
+                    let rotation = frame(&x, &n);
+                    let outcome = try_frame(
+                        scene,
+                        gripper,
+                        &p,
+                        &rotation,
+                        &antipodal,
+                        Source::AlongNormal,
+                        constraints,
+                        scratch,
+                    )
+                    .and_then(|c| {
+                        if c.width <= THIN_SPAN {
+                            Ok(c)
+                        } else {
+                            Err(Rejection::OutOfRange)
+                        }
+                    });
+                    out.record(outcome);
+                }
+            }
             // Antipodal: the farthest opposite point of the same object along −n in the cone.
             if let Some(partner) = antipodal_partner(scene, gripper, &p, &n, label, cone_cos) {
                 let centre = Point3::from((p.coords + partner.coords) / 2.0);
                 let y = (partner - p).normalize();
-                let (a, _) = basis(&y);
-                let toward = (centre - camera_in_world)
-                    .try_normalize(1e-6)
-                    .unwrap_or(-Vector3::z());
-                let reference = (toward - y * toward.dot(&y))
-                    .try_normalize(1e-6)
-                    .unwrap_or(a);
-                let side = y.cross(&reference);
                 for k in 0..rotations {
                     let theta = std::f32::consts::PI * (k as f32 / rotations as f32 - 0.5);
-                    let x = reference * theta.cos() + side * theta.sin();
-                    if !constraints.approach_ok(&x) {
-                        out.approach_rejected += 1;
+                    let Some(x) = approach_about(&centre, &y, camera_in_world, theta) else {
                         continue;
-                    }
+                    };
                     let rotation = frame(&x, &y);
-                    if candidate::table_blocks(scene, gripper, &centre, &rotation, &antipodal.tips)
-                    {
-                        out.record(Err(Rejection::Collided));
-                        continue;
-                    }
-                    candidate::gather(scene, gripper, &centre, &rotation, &antipodal.tips, scratch);
-                    let outcome = candidate::place(
+                    out.record(try_frame(
                         scene,
                         gripper,
                         &centre,
                         &rotation,
                         &antipodal,
                         Source::Antipodal,
+                        constraints,
                         scratch,
-                    )
-                    .and_then(|c| workspace(c, constraints));
-                    out.record(outcome);
+                    ));
                 }
             }
             out
@@ -236,6 +258,53 @@ pub fn sample(
         .collect::<Vec<_>>()
         .into_iter()
         .fold(Sampled::default(), Sampled::merge)
+}
+
+/// A face is upright (a wall) when its normal's component along the table's normal is below
+/// this.
+const UPRIGHT_FACE: f32 = 0.5;
+/// Widest span a frame closing along a face's normal may measure (a thin wall or plate); such
+/// frames over wider spans are counted out of range.
+const THIN_SPAN: f32 = 0.015;
+
+/// An approach perpendicular to the closing axis `y` at `centre`, seen from `eye`: the line of
+/// sight made perpendicular to `y`, turned by `theta` about `y`.
+fn approach_about(
+    centre: &Point3<f32>,
+    y: &Vector3<f32>,
+    eye: &Point3<f32>,
+    theta: f32,
+) -> Option<Vector3<f32>> {
+    let y = y.try_normalize(1e-6)?;
+    let toward = (centre - eye).try_normalize(1e-6).unwrap_or(-Vector3::z());
+    let reference = (toward - y * toward.dot(&y))
+        .try_normalize(1e-6)
+        .unwrap_or(basis(&y).0);
+    let side = y.cross(&reference);
+    Some(reference * theta.cos() + side * theta.sin())
+}
+
+/// One hand frame through the approach constraint, the table pre-check and the placement.
+#[allow(clippy::too_many_arguments)]
+fn try_frame(
+    scene: &GraspScene,
+    gripper: &Gripper,
+    centre: &Point3<f32>,
+    rotation: &Rotation3<f32>,
+    placement: &PlacementParams,
+    source: Source,
+    constraints: &Constraints,
+    scratch: &mut Scratch,
+) -> Result<Candidate, Rejection> {
+    if !constraints.approach_ok(&(rotation * Vector3::x())) {
+        return Err(Rejection::Approach);
+    }
+    if candidate::table_blocks(scene, gripper, centre, rotation, &placement.tips) {
+        return Err(Rejection::Collided);
+    }
+    candidate::gather(scene, gripper, centre, rotation, &placement.tips, scratch);
+    candidate::place(scene, gripper, centre, rotation, placement, source, scratch)
+        .and_then(|c| workspace(c, constraints))
 }
 
 fn workspace(candidate: Candidate, constraints: &Constraints) -> Result<Candidate, Rejection> {

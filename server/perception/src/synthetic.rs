@@ -1,5 +1,5 @@
 //! Synthetic depth frames for tests and benchmarks: a pinhole camera over a table (the world
-//! plane z = 0) with boxes, cylinders and spheres on it, ray cast per pixel, with the D435-like
+//! plane z = 0) with boxes, standing and lying cylinders and spheres on it, ray cast per pixel, with the D435-like
 //! noise σ(z) = 0.001·z² m and 1 mm quantisation.
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -26,6 +26,15 @@ pub enum Primitive {
         radius: f64,
         /// Height along +z.
         height: f64,
+    },
+    /// A cylinder lying on its side, its axis along world x.
+    LyingCylinder {
+        /// Centre of its axis.
+        centre: Point3<f64>,
+        /// Radius.
+        radius: f64,
+        /// Length along x.
+        length: f64,
     },
     /// A sphere.
     Sphere {
@@ -301,6 +310,44 @@ fn intersect(p: &Primitive, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
                 let (x, y) = (o.x + t * d.x - base.x, o.y + t * d.y - base.y);
                 if x * x + y * y <= radius * radius {
                     take(t);
+                }
+            }
+            best
+        }
+        Primitive::LyingCylinder {
+            centre,
+            radius,
+            length,
+        } => {
+            let half = length / 2.0;
+            let mut best: Option<f64> = None;
+            let mut take = |t: f64| {
+                if t > EPS && best.is_none_or(|b| t < b) {
+                    best = Some(t);
+                }
+            };
+            // Side: the circle in the y–z plane.
+            let (oy, oz) = (o.y - centre.y, o.z - centre.z);
+            let a = d.y * d.y + d.z * d.z;
+            if a > EPS {
+                let b = oy * d.y + oz * d.z;
+                let c = oy * oy + oz * oz - radius * radius;
+                let disc = b * b - a * c;
+                if disc >= 0.0 {
+                    let t = (-b - disc.sqrt()) / a;
+                    if (o.x + t * d.x - centre.x).abs() <= half {
+                        take(t);
+                    }
+                }
+            }
+            // End caps.
+            if d.x.abs() > EPS {
+                for end in [centre.x - half, centre.x + half] {
+                    let t = (end - o.x) / d.x;
+                    let (y, z) = (o.y + t * d.y - centre.y, o.z + t * d.z - centre.z);
+                    if y * y + z * z <= radius * radius {
+                        take(t);
+                    }
                 }
             }
             best
