@@ -84,8 +84,9 @@ bench-rpc: $(STAMP)
 train-policy: $(STAMP)
 	$(PY) -m graspd.rl.train --run runs/grasp_lift --export models
 
-bench-policy: $(STAMP)
+bench-policy: release
 	$(CARGO) bench -p graspd --bench rpc -- --models-dir $(CURDIR)/models --policy grasp_lift
+	$(PY) -m graspd.bench_policy --model grasp_lift
 
 clean:
 	$(CARGO) clean
