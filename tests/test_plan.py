@@ -165,7 +165,8 @@ def test_rerun_recording_of_a_call_changes_nothing(tmp_path, frame) -> None:  # 
     [rrd] = list(tmp_path.glob("*.rrd"))
     data = rrd.read_bytes()
     assert data[:4] == b"RRF2"
-    for entity in [b"plan/0/input", b"plan/0/objects", b"plan/0/grasps", b"plan/0/table"]:
+    for entity in [b"plan/0/input", b"plan/0/objects", b"plan/0/grasps", b"plan/0/table",
+                   b"plan/0/candidates", b"plan/0/rejected/collided"]:
         assert entity in data
 
 

@@ -1,13 +1,13 @@
 //! Inspection: records each PlanGrasps call to rerun (`graspd serve --rerun off|save:DIR|
-//! connect:ADDR`) — the input cloud, the filtered object cloud with normals, the table, the
-//! candidates coloured by score, and the returned grasps as gripper shapes — under one entity
-//! path per call. It observes the pipeline and never changes it; off, it costs nothing.
+//! connect:ADDR`) — the input cloud, the filtered object cloud with normals, the table, every
+//! candidate coloured by score, the refused hand frames by reason, and the returned grasps as
+//! gripper shapes — under one entity path per call. It observes the pipeline and never changes it; off, it costs nothing.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use graspd_grasp::Gripper;
-use nalgebra::{Isometry3, Point3};
+use graspd_grasp::{Gripper, Rejection};
+use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::planning::PlanOut;
 
@@ -115,6 +115,18 @@ impl Inspector {
     }
 }
 
+/// Length of the arrows that draw candidates and refused frames.
+const APPROACH_ARROW_M: f32 = 0.03;
+
+/// Refusal reasons, their entity names and colours.
+const REJECTIONS: [(Rejection, &str, [u8; 3]); 5] = [
+    (Rejection::Collided, "collided", [200, 60, 60]),
+    (Rejection::Empty, "empty", [150, 150, 150]),
+    (Rejection::OutOfRange, "out_of_range", [220, 160, 40]),
+    (Rejection::Approach, "approach", [140, 90, 200]),
+    (Rejection::Workspace, "workspace", [60, 140, 200]),
+];
+
 fn rgb(score: f32) -> rerun::Color {
     // Red (poor) → green (good).
     let s = score.clamp(0.0, 1.0);
@@ -214,6 +226,41 @@ fn log_plan(
                 .flat_map(|(i, g)| [format!("#{i} rank {:.2}", g.grasp.rank), String::new()]),
         ),
     )?;
+    // Every candidate as a 3 cm arrow along its approach into the grasp centre, by score.
+    let arrow = |pose: &Isometry3<f32>| {
+        let approach = pose.rotation * Vector3::x() * APPROACH_ARROW_M;
+        let tip = pose.translation.vector;
+        (
+            [tip.x - approach.x, tip.y - approach.y, tip.z - approach.z],
+            [approach.x, approach.y, approach.z],
+        )
+    };
+    let (origins, vectors): (Vec<_>, Vec<_>) =
+        out.scored.iter().map(|(pose, _)| arrow(pose)).unzip();
+    rec.log(
+        format!("{root}/candidates"),
+        &rerun::Arrows3D::from_vectors(vectors)
+            .with_origins(origins)
+            .with_colors(out.scored.iter().map(|(_, score)| rgb(*score))),
+    )?;
+    // Refused frames, one entity per reason (toggled apart in the viewer).
+    for (why, name, colour) in REJECTIONS {
+        let (origins, vectors): (Vec<_>, Vec<_>) = out
+            .rejected
+            .iter()
+            .filter(|r| r.why == why)
+            .map(|r| arrow(&r.world_from_hand))
+            .unzip();
+        if origins.is_empty() {
+            continue;
+        }
+        rec.log(
+            format!("{root}/rejected/{name}"),
+            &rerun::Arrows3D::from_vectors(vectors)
+                .with_origins(origins)
+                .with_colors([rerun::Color::from_rgb(colour[0], colour[1], colour[2])]),
+        )?;
+    }
     let counts = &out.counts;
     rec.log(
         format!("{root}/summary"),

@@ -79,6 +79,10 @@ pub struct ReachOut {
 pub struct PlanOut {
     /// Best first.
     pub grasps: Vec<GraspOut>,
+    /// Every candidate's grasp frame and analytic pre-score (only while recording).
+    pub scored: Vec<(nalgebra::Isometry3<f32>, f32)>,
+    /// Refused hand frames with their reasons (only while recording).
+    pub rejected: Vec<graspd_grasp::RejectedFrame>,
     /// Stage durations in pipeline order.
     pub timings: Vec<(&'static str, Duration)>,
     /// Perception counts.
@@ -173,11 +177,13 @@ pub fn plan(
     timings.push(("index", start.elapsed()));
 
     let wanted = plan.max_grasps;
+    // Recording draws every candidate and every refused frame; nothing else changes.
+    plan.sampler.keep_rejected = inspector.is_on();
     if reach.is_some() {
         // Ask for more: some will be out of the arm's reach.
         plan.max_grasps = wanted.saturating_mul(3);
     }
-    let planning = graspd_grasp::plan(
+    let mut planning = graspd_grasp::plan(
         &grasp_scene,
         &gripper,
         &plan,
@@ -225,6 +231,8 @@ pub fn plan(
     }
     let out = PlanOut {
         grasps,
+        scored: std::mem::take(&mut planning.scored),
+        rejected: std::mem::take(&mut planning.rejected),
         timings,
         perception: *scene.counts(),
         counts: planning.counts,

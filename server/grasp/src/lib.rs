@@ -22,5 +22,5 @@ pub use nms::NmsParams;
 pub use planner::{
     GraspCounts, PlanError, PlanParams, PlannedGrasp, Planning, Ranking, Scorer, plan,
 };
-pub use sampler::{Constraints, SamplerParams};
+pub use sampler::{Constraints, RejectedFrame, SamplerParams};
 pub use scene::{GraspScene, Plane};

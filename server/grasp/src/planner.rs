@@ -4,7 +4,7 @@
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
-use nalgebra::Point3;
+use nalgebra::{Isometry3, Point3};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -13,7 +13,7 @@ use crate::candidate::Candidate;
 use crate::gripper::Gripper;
 use crate::metrics::{self, FRICTION_GRID, Quality};
 use crate::nms::{self, NmsParams};
-use crate::sampler::{self, Constraints, SamplerParams};
+use crate::sampler::{self, Constraints, RejectedFrame, SamplerParams};
 use crate::scene::GraspScene;
 
 /// Scores candidates with a learned model: a success probability in [0, 1] each.
@@ -112,6 +112,11 @@ pub struct Planning {
     pub counts: GraspCounts,
     /// Stage durations: "sample", "quality", "learned", "nms".
     pub stages: Vec<(&'static str, Duration)>,
+    /// Every candidate's grasp frame with its analytic pre-score, when the sampler was asked to
+    /// keep what it refused (inspection).
+    pub scored: Vec<(Isometry3<f32>, f32)>,
+    /// The refused hand frames with their reasons, likewise.
+    pub rejected: Vec<RejectedFrame>,
 }
 
 /// Planning failed.
@@ -207,6 +212,7 @@ pub fn plan(
         candidates: sampled.candidates.len() as u32,
         ..GraspCounts::default()
     };
+    let rejected = sampled.rejected;
     let candidates = sampled.candidates;
 
     // A cheap analytic pre-score orders every candidate; the hull metrics run on the front.
@@ -318,10 +324,21 @@ pub fn plan(
         .collect();
     counts.kept = grasps.len() as u32;
     counts.suppressed = (scored.len() as u32).saturating_sub(counts.kept);
+    let scored = if params.sampler.keep_rejected {
+        candidates
+            .iter()
+            .zip(&prescore)
+            .map(|(c, &score)| (c.world_from_grasp, score))
+            .collect()
+    } else {
+        Vec::new()
+    };
     Ok(Planning {
         grasps,
         counts,
         stages,
+        scored,
+        rejected,
     })
 }
 

@@ -5,7 +5,7 @@
 //! cone, several approaches about that line). Every frame goes through the hand-placement check; work is split
 //! over threads and the result does not depend on how.
 
-use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -28,6 +28,9 @@ pub struct SamplerParams {
     pub min_points_in_hand: u32,
     /// Seed of the draw.
     pub seed: u64,
+    /// Keep every refused frame with its reason, and the planner every candidate's score (for
+    /// inspection; costs memory and time, never changes results).
+    pub keep_rejected: bool,
 }
 
 impl Default for SamplerParams {
@@ -38,6 +41,7 @@ impl Default for SamplerParams {
             friction: 0.5,
             min_points_in_hand: 10,
             seed: 0,
+            keep_rejected: false,
         }
     }
 }
@@ -82,14 +86,40 @@ pub struct Sampled {
     pub approach_rejected: u32,
     /// Outside the workspace.
     pub workspace_rejected: u32,
+    /// Refused frames with their reasons, when [`SamplerParams::keep_rejected`] asks for them.
+    pub rejected: Vec<RejectedFrame>,
+}
+
+/// A hand frame the placement checks refused, kept for inspection.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RejectedFrame {
+    /// The hand frame tried (x approach, y closing) in the world.
+    pub world_from_hand: Isometry3<f32>,
+    /// Why it was refused.
+    pub why: Rejection,
 }
 
 impl Sampled {
     /// Counts one frame's outcome (a frame outside the approach cone is counted as such, not
-    /// as evaluated).
-    fn record(&mut self, outcome: Result<Candidate, Rejection>) {
+    /// as evaluated); with `keep`, a refused frame is kept with its reason.
+    fn record(
+        &mut self,
+        outcome: Result<Candidate, Rejection>,
+        origin: &Point3<f32>,
+        rotation: &Rotation3<f32>,
+        keep: bool,
+    ) {
         if !matches!(outcome, Err(Rejection::Approach)) {
             self.evaluated += 1;
+        }
+        if keep && let Err(why) = outcome {
+            self.rejected.push(RejectedFrame {
+                world_from_hand: Isometry3::from_parts(
+                    Translation3::from(origin.coords),
+                    UnitQuaternion::from_rotation_matrix(rotation),
+                ),
+                why,
+            });
         }
         match outcome {
             Ok(candidate) => self.candidates.push(candidate),
@@ -109,6 +139,7 @@ impl Sampled {
         self.out_of_range += other.out_of_range;
         self.approach_rejected += other.approach_rejected;
         self.workspace_rejected += other.workspace_rejected;
+        self.rejected.extend(other.rejected);
         self
     }
 }
@@ -163,6 +194,7 @@ pub fn sample(
     };
     let cone_cos = 1.0 / (1.0 + params.friction * params.friction).sqrt();
     let up = scene.table.map_or(Vector3::z(), |table| table.normal);
+    let keep = params.keep_rejected;
     picks
         .par_iter()
         .map_init(Scratch::default, |scratch, &index| {
@@ -173,30 +205,21 @@ pub fn sample(
             // Normal-aligned: approach into the surface, rotations about it.
             let x = -n;
             let (u, v) = basis(&x);
-            if constraints.approach_ok(&x) {
-                for k in 0..rotations {
-                    let theta = std::f32::consts::PI * k as f32 / rotations as f32;
-                    let y = u * theta.cos() + v * theta.sin();
-                    let rotation = frame(&x, &y);
-                    if candidate::table_blocks(scene, gripper, &p, &rotation, &placement.tips) {
-                        out.record(Err(Rejection::Collided));
-                        continue;
-                    }
-                    candidate::gather(scene, gripper, &p, &rotation, &placement.tips, scratch);
-                    let outcome = candidate::place(
-                        scene,
-                        gripper,
-                        &p,
-                        &rotation,
-                        &placement,
-                        Source::NormalAligned,
-                        scratch,
-                    )
-                    .and_then(|c| workspace(c, constraints));
-                    out.record(outcome);
-                }
-            } else {
-                out.approach_rejected += rotations as u32;
+            for k in 0..rotations {
+                let theta = std::f32::consts::PI * k as f32 / rotations as f32;
+                let y = u * theta.cos() + v * theta.sin();
+                let rotation = frame(&x, &y);
+                let outcome = try_frame(
+                    scene,
+                    gripper,
+                    &p,
+                    &rotation,
+                    &placement,
+                    Source::NormalAligned,
+                    constraints,
+                    scratch,
+                );
+                out.record(outcome, &p, &rotation, keep);
             }
             // Closing along the normal of an upright face, approaching from above, turned up to
             // 45° either way about the closing axis: a thin wall or plate seen from one face.
@@ -228,7 +251,7 @@ pub fn sample(
                             Err(Rejection::OutOfRange)
                         }
                     });
-                    out.record(outcome);
+                    out.record(outcome, &p, &rotation, keep);
                 }
             }
             // Antipodal: the farthest opposite point of the same object along −n in the cone.
@@ -241,7 +264,7 @@ pub fn sample(
                         continue;
                     };
                     let rotation = frame(&x, &y);
-                    out.record(try_frame(
+                    let outcome = try_frame(
                         scene,
                         gripper,
                         &centre,
@@ -250,7 +273,8 @@ pub fn sample(
                         Source::Antipodal,
                         constraints,
                         scratch,
-                    ));
+                    );
+                    out.record(outcome, &centre, &rotation, keep);
                 }
             }
             out
@@ -389,6 +413,41 @@ mod tests {
             assert!(c.width > 0.01 && c.width < 0.058, "{}", c.width);
         }
         assert!(a.candidates.iter().any(|c| (c.width - 0.04).abs() < 0.002));
+    }
+
+    #[test]
+    fn kept_rejections_match_the_counts_and_change_nothing() {
+        let scene = crate::candidate::tests::cube_scene();
+        let gripper = Gripper::franka_hand();
+        let camera = Point3::new(0.3, 0.0, 0.5);
+        let constraints = Constraints {
+            approach: Some((-Vector3::z(), 0.6)),
+            workspace: None,
+        };
+        let params = SamplerParams {
+            num_samples: 60,
+            seed: 3,
+            ..SamplerParams::default()
+        };
+        let plain = sample(&scene, &gripper, &params, &constraints, &camera);
+        let kept = sample(
+            &scene,
+            &gripper,
+            &SamplerParams {
+                keep_rejected: true,
+                ..params
+            },
+            &constraints,
+            &camera,
+        );
+        assert_eq!(plain.candidates, kept.candidates);
+        assert!(plain.rejected.is_empty());
+        let count = |why: Rejection| kept.rejected.iter().filter(|r| r.why == why).count() as u32;
+        assert_eq!(count(Rejection::Collided), kept.collided);
+        assert_eq!(count(Rejection::Empty), kept.empty);
+        assert_eq!(count(Rejection::OutOfRange), kept.out_of_range);
+        assert_eq!(count(Rejection::Approach), kept.approach_rejected);
+        assert!(kept.approach_rejected > 0);
     }
 
     #[test]
