@@ -239,6 +239,19 @@ impl SyntheticScene {
     }
 }
 
+/// Where a ray, projected onto the plane of a circle of `radius` about the origin (`o` its start
+/// relative to the centre, `d` its direction), enters the circle.
+fn circle_entry(o: [f64; 2], d: [f64; 2], radius: f64) -> Option<f64> {
+    let a = d[0] * d[0] + d[1] * d[1];
+    if a <= 1e-9 {
+        return None;
+    }
+    let b = o[0] * d[0] + o[1] * d[1];
+    let c = o[0] * o[0] + o[1] * o[1] - radius * radius;
+    let disc = b * b - a * c;
+    (disc >= 0.0).then(|| (-b - disc.sqrt()) / a)
+}
+
 fn intersect(p: &Primitive, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
     const EPS: f64 = 1e-9;
     match p {
@@ -290,18 +303,10 @@ fn intersect(p: &Primitive, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
                 }
             };
             // Side.
-            let (ox, oy) = (o.x - base.x, o.y - base.y);
-            let a = d.x * d.x + d.y * d.y;
-            if a > EPS {
-                let b = ox * d.x + oy * d.y;
-                let c = ox * ox + oy * oy - radius * radius;
-                let disc = b * b - a * c;
-                if disc >= 0.0 {
-                    let t = (-b - disc.sqrt()) / a;
-                    let z = o.z + t * d.z;
-                    if z >= base.z && z <= top {
-                        take(t);
-                    }
+            if let Some(t) = circle_entry([o.x - base.x, o.y - base.y], [d.x, d.y], *radius) {
+                let z = o.z + t * d.z;
+                if z >= base.z && z <= top {
+                    take(t);
                 }
             }
             // Top cap.
@@ -327,18 +332,10 @@ fn intersect(p: &Primitive, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
                 }
             };
             // Side: the circle in the y–z plane.
-            let (oy, oz) = (o.y - centre.y, o.z - centre.z);
-            let a = d.y * d.y + d.z * d.z;
-            if a > EPS {
-                let b = oy * d.y + oz * d.z;
-                let c = oy * oy + oz * oz - radius * radius;
-                let disc = b * b - a * c;
-                if disc >= 0.0 {
-                    let t = (-b - disc.sqrt()) / a;
-                    if (o.x + t * d.x - centre.x).abs() <= half {
-                        take(t);
-                    }
-                }
+            if let Some(t) = circle_entry([o.y - centre.y, o.z - centre.z], [d.y, d.z], *radius)
+                && (o.x + t * d.x - centre.x).abs() <= half
+            {
+                take(t);
             }
             // End caps.
             if d.x.abs() > EPS {
