@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -57,18 +58,31 @@ def _gpd_row(points: np.ndarray, calls: int) -> dict | None:
     from graspd.cloud_io import import_open3d
 
     o3d = import_open3d()
+    patterns = {"normals": "surface normals in", "candidates": "Candidate generation",
+                "images": "Descriptor extraction", "classify": "Classification",
+                "detect": "TOTAL"}
     with tempfile.TemporaryDirectory() as tmp:
         pcd = Path(tmp) / "frame.pcd"
         cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
         o3d.io.write_point_cloud(str(pcd), cloud)
-        latencies = []
+        latencies: list[float] = []
+        stages: dict[str, list[float]] = {}
         for _ in range(calls):
             start = time.perf_counter()
-            subprocess.run([detect, config, str(pcd)], check=True, capture_output=True)
+            run = subprocess.run([detect, config, str(pcd)], capture_output=True, text=True)
             latencies.append((time.perf_counter() - start) * 1e3)
+            # detect_grasps exits 0 also when it found no candidate; it prints its stage times.
+            selected = re.search(r"Selected the (\d+) best grasps", run.stdout)
+            if run.returncode != 0 or not selected or selected[1] == "0":
+                tail = (run.stdout + run.stderr)[-2000:]
+                raise RuntimeError(f"GPD gave no grasp (exit {run.returncode}):\n{tail}")
+            for stage, label in patterns.items():
+                if found := re.search(rf"{label}:? ([\d.]+)s", run.stdout):
+                    stages.setdefault(stage, []).append(float(found[1]) * 1e3)
     return {"protocol": "plan", "planner": "gpd", "input": "cloud", "points": len(points),
             "calls": calls, "p50_ms": round(_percentile(latencies, 50), 3),
-            "p99_ms": round(_percentile(latencies, 99), 3), "stages": {}}
+            "p99_ms": round(_percentile(latencies, 99), 3),
+            "stages": {k: round(_percentile(v, 50), 3) for k, v in stages.items()}}
 
 
 def main(argv: list[str] | None = None) -> int:
