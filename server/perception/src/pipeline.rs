@@ -587,40 +587,6 @@ mod tests {
     }
 
     #[test]
-    fn a_plate_a_few_millimetres_thick_stays_off_the_table() {
-        use crate::synthetic::Primitive;
-        use nalgebra::Point3;
-        let mut synthetic = SyntheticScene::d435_tabletop();
-        // A 3.5 mm plate, 7 × 5 cm, lying flat: within the 5 mm RANSAC distance, but the
-        // table's own band (its residual spread) is narrower.
-        synthetic.primitives = vec![Primitive::Box {
-            min: Point3::new(-0.035, -0.025, 0.0),
-            max: Point3::new(0.035, 0.025, 0.0035),
-        }];
-        let bytes = synthetic.render().uint16_millimetres();
-        let image = synthetic.depth_image(&bytes, DepthEncoding::Uint16 { depth_scale: 0.001 });
-        let cloud = deproject_depth(&image).unwrap();
-        let scene = perceive(
-            cloud,
-            &synthetic.world_from_camera,
-            None,
-            &PerceptionParams::default(),
-        )
-        .unwrap();
-        let on_plate = scene
-            .points()
-            .iter()
-            .zip(scene.labels())
-            .filter(|(p, label)| label.is_some() && p.x.abs() < 0.035 && p.y.abs() < 0.025)
-            .count();
-        assert!(
-            on_plate > 50,
-            "{on_plate} plate points in an object: {:?}",
-            scene.counts()
-        );
-    }
-
-    #[test]
     fn tabletop_frame_end_to_end() {
         let (synthetic, hits, cloud) = frame();
         let params = PerceptionParams {

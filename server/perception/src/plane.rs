@@ -48,19 +48,11 @@ impl Default for RansacParams {
 pub struct PlaneFit {
     /// The plane, its normal on the side of `viewpoint` (see [`fit_plane`]).
     pub plane: Plane,
-    /// Whether each point lies within `band` of the plane.
+    /// Whether each point lies within `distance` of the plane.
     pub inliers: Vec<bool>,
     /// How many `true`s `inliers` holds.
     pub inlier_count: usize,
-    /// The distance within which a point counts as on the plane: the fit's own spread (see
-    /// [`fit_plane`]), never more than the RANSAC distance.
-    pub band: f32,
 }
-
-/// Half-width of the plane's band in RMS residuals of its inliers.
-const BAND_SIGMAS: f32 = 4.0;
-/// The band is never narrower than this fraction of the RANSAC distance.
-const MIN_BAND_FRACTION: f32 = 0.4;
 
 /// Fits the dominant plane of `points` within `params.max_tilt` of `params.up`, its normal
 /// pointing to the side `viewpoint` is on (or along `up` when `viewpoint` is on the plane).
@@ -142,30 +134,16 @@ pub fn fit_plane(
     if side < 0.0 || (side == 0.0 && plane.normal.dot(&params.up) < 0.0) {
         plane = plane.flipped();
     }
-    // The plane's own thickness: BAND_SIGMAS RMS residuals of the refined plane's inliers, at
-    // least MIN_BAND_FRACTION of `distance`. A quiet table then keeps objects a few millimetres
-    // thick (a plate lying on it) off the table.
-    let (sum, count) = points
-        .iter()
-        .step_by(stride)
-        .map(|p| plane.signed_distance(p))
-        .filter(|d| d.abs() <= params.distance)
-        .fold((0.0_f64, 0_usize), |(sum, count), d| {
-            (sum + f64::from(d * d), count + 1)
-        });
-    let rms = (sum / count.max(1) as f64).sqrt() as f32;
-    let band = (BAND_SIGMAS * rms).clamp(params.distance * MIN_BAND_FRACTION, params.distance);
     let inliers: Vec<bool> = points
         .par_iter()
         .with_min_len(16_384)
-        .map(|p| plane.signed_distance(p).abs() <= band)
+        .map(|p| plane.signed_distance(p).abs() <= params.distance)
         .collect();
     let inlier_count = inliers.iter().filter(|&&i| i).count();
     (inlier_count >= params.min_inliers.max(3)).then_some(PlaneFit {
         plane,
         inliers,
         inlier_count,
-        band,
     })
 }
 
