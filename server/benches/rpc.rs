@@ -271,31 +271,44 @@ async fn main() -> anyhow::Result<()> {
             r#"{{"protocol":"policy","rpc":"StepPolicy","model":"{policy}","calls":{calls},"p50_us":{p50:.1},"p99_us":{p99:.1},"missed_ticks":0,"inference_p50_us":{inference_p50:.0}}}"#
         )));
 
-        // The same forward pass in this process, no RPC: back to back, and after each 1 ms of
-        // sleep as a 1 kHz loop has it. The gap's cost is the machine's (a virtual CPU that
-        // idles comes back with cold caches), and every paced figure below carries it.
+        // The same forward pass in this process, no RPC: back to back, after each 1 ms of sleep
+        // as a 1 kHz loop has it, and after 1 ms of spinning (the thread never sleeps). What a
+        // gap costs is the machine's, and every paced figure below carries it.
         graspd::learned::set_cpu_threads(torch_threads);
         let registry = graspd::learned::ModelRegistry::load_dir(&models_dir, tch::Device::Cpu)?;
         let loaded = registry
             .get(&policy)
             .ok_or_else(|| anyhow::anyhow!("no {policy}"))?;
-        for (label, gap) in [
-            ("back to back", None),
-            ("after 1 ms idle", Some(Duration::from_millis(1))),
+        let gap = Duration::from_millis(1);
+        for (label, gap_kind) in [
+            ("back to back", "none"),
+            ("after 1 ms asleep", "sleep"),
+            ("after 1 ms spinning", "spin"),
         ] {
             let mut us = Vec::with_capacity(calls);
             for _ in 0..calls {
-                if let Some(gap) = gap {
-                    std::thread::sleep(gap);
+                match gap_kind {
+                    "sleep" => std::thread::sleep(gap),
+                    "spin" => {
+                        let until = Instant::now() + gap;
+                        while Instant::now() < until {
+                            std::hint::spin_loop();
+                        }
+                    }
+                    _ => {}
                 }
                 let start = Instant::now();
                 loaded.model.forward("observations", &obs, 1, obs.len())?;
                 us.push(start.elapsed().as_secs_f64() * 1e6);
             }
             let (p50, p99, _) = stats(us);
-            let gap_us = gap.map_or(0, |g| g.as_micros());
+            let gap_us = if gap_kind == "none" {
+                0
+            } else {
+                gap.as_micros()
+            };
             rows.push((format!("forward in-process, {label}"), p50, p99, format!(
-                r#"{{"protocol":"policy","rpc":"none (in-process forward)","model":"{policy}","gap_us":{gap_us},"calls":{calls},"p50_us":{p50:.1},"p99_us":{p99:.1},"missed_ticks":0}}"#
+                r#"{{"protocol":"policy","rpc":"none (in-process forward)","model":"{policy}","gap":"{gap_kind}","gap_us":{gap_us},"calls":{calls},"p50_us":{p50:.1},"p99_us":{p99:.1},"missed_ticks":0}}"#
             )));
         }
 

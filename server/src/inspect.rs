@@ -127,6 +127,18 @@ const REJECTIONS: [(Rejection, &str, [u8; 3]); 5] = [
     (Rejection::Workspace, "workspace", [60, 140, 200]),
 ];
 
+/// Hand frames as arrows along their approach (x) ending at the frame's origin.
+fn approach_arrows<'a>(poses: impl Iterator<Item = &'a Isometry3<f32>>) -> rerun::Arrows3D {
+    let (origins, vectors): (Vec<[f32; 3]>, Vec<[f32; 3]>) = poses
+        .map(|pose| {
+            let approach = pose.rotation * Vector3::x() * APPROACH_ARROW_M;
+            let tip = pose.translation.vector - approach;
+            ([tip.x, tip.y, tip.z], [approach.x, approach.y, approach.z])
+        })
+        .unzip();
+    rerun::Arrows3D::from_vectors(vectors).with_origins(origins)
+}
+
 fn rgb(score: f32) -> rerun::Color {
     // Red (poor) → green (good).
     let s = score.clamp(0.0, 1.0);
@@ -226,39 +238,22 @@ fn log_plan(
                 .flat_map(|(i, g)| [format!("#{i} rank {:.2}", g.grasp.rank), String::new()]),
         ),
     )?;
-    // Every candidate as a 3 cm arrow along its approach into the grasp centre, by score.
-    let arrow = |pose: &Isometry3<f32>| {
-        let approach = pose.rotation * Vector3::x() * APPROACH_ARROW_M;
-        let tip = pose.translation.vector;
-        (
-            [tip.x - approach.x, tip.y - approach.y, tip.z - approach.z],
-            [approach.x, approach.y, approach.z],
-        )
-    };
-    let (origins, vectors): (Vec<_>, Vec<_>) =
-        out.scored.iter().map(|(pose, _)| arrow(pose)).unzip();
+    // Every candidate as an arrow along its approach into the grasp centre, by score.
     rec.log(
         format!("{root}/candidates"),
-        &rerun::Arrows3D::from_vectors(vectors)
-            .with_origins(origins)
+        &approach_arrows(out.scored.iter().map(|(pose, _)| pose))
             .with_colors(out.scored.iter().map(|(_, score)| rgb(*score))),
     )?;
     // Refused frames, one entity per reason (toggled apart in the viewer).
-    for (why, name, colour) in REJECTIONS {
-        let (origins, vectors): (Vec<_>, Vec<_>) = out
-            .rejected
-            .iter()
-            .filter(|r| r.why == why)
-            .map(|r| arrow(&r.world_from_hand))
-            .unzip();
-        if origins.is_empty() {
+    for (why, name, [r, g, b]) in REJECTIONS {
+        let mut refused = out.rejected.iter().filter(|f| f.why == why).peekable();
+        if refused.peek().is_none() {
             continue;
         }
         rec.log(
             format!("{root}/rejected/{name}"),
-            &rerun::Arrows3D::from_vectors(vectors)
-                .with_origins(origins)
-                .with_colors([rerun::Color::from_rgb(colour[0], colour[1], colour[2])]),
+            &approach_arrows(refused.map(|f| &f.world_from_hand))
+                .with_colors([rerun::Color::from_rgb(r, g, b)]),
         )?;
     }
     let counts = &out.counts;

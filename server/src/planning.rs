@@ -434,6 +434,15 @@ mod tests {
             .to_degrees()
     }
 
+    /// An axis-aligned box of half extents `half` resting on the table at the origin.
+    fn resting_box(half: &Vector3<f64>) -> Primitive {
+        let centre = Point3::new(0.0, 0.0, half.z);
+        Primitive::Box {
+            min: centre - half,
+            max: centre + half,
+        }
+    }
+
     /// A box's extent along a unit direction (its support width).
     fn box_extent(half: &Vector3<f64>, axis: &Vector3<f64>) -> f64 {
         2.0 * (0..3).map(|a| half[a] * axis[a].abs()).sum::<f64>()
@@ -447,15 +456,8 @@ mod tests {
     #[test]
     fn box_grasps_fit_its_extent_and_include_one_normal_to_two_faces_at_its_width() {
         let half = Vector3::new(0.015, 0.03, 0.025);
-        let centre = Point3::new(0.0, 0.0, half.z);
         for azimuth in [0.0, 0.7] {
-            let (out, gripper) = plan_one(
-                Primitive::Box {
-                    min: centre - half,
-                    max: centre + half,
-                },
-                azimuth,
-            );
+            let (out, gripper) = plan_one(resting_box(&half), azimuth);
             check_common(&out, &gripper);
             // No opening exceeds the box's extent along its closing axis.
             for g in &out.grasps {
@@ -582,14 +584,7 @@ mod tests {
     fn thin_plate_on_edge_is_grasped_across_its_thickness() {
         // 6 mm thick, 7 cm long, 5 cm tall, standing on its long edge.
         let half = Vector3::new(0.003, 0.035, 0.025);
-        let centre = Point3::new(0.0, 0.0, half.z);
-        let (out, gripper) = plan_one(
-            Primitive::Box {
-                min: centre - half,
-                max: centre + half,
-            },
-            0.5,
-        );
+        let (out, gripper) = plan_one(resting_box(&half), 0.5);
         check_common(&out, &gripper);
         let across = out
             .grasps
@@ -608,14 +603,7 @@ mod tests {
         // 8 mm thick, 4 cm wide (y), 12 cm long (x), lying flat: only the 4 cm fits the hand,
         // from above, with the fingertips beside the plate's edges above the table.
         let half = Vector3::new(0.06, 0.02, 0.004);
-        let centre = Point3::new(0.0, 0.0, half.z);
-        let (out, gripper) = plan_one(
-            Primitive::Box {
-                min: centre - half,
-                max: centre + half,
-            },
-            0.3,
-        );
+        let (out, gripper) = plan_one(resting_box(&half), 0.3);
         check_common(&out, &gripper);
         for g in &out.grasps {
             let width = f64::from(g.grasp.candidate.width);
