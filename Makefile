@@ -77,8 +77,14 @@ bench-plan: release
 	$(PY) -m graspd.bench_plan
 
 # SolveIK single vs batch, StepPolicy and StreamPolicy (1 kHz) over loopback, in-process server.
+# Each loopback bench runs twice: as served by default, then with `low_latency` (idle cores
+# poll), which needs write access to /dev/cpu_dma_latency.
+low_latency = if test -w /dev/cpu_dma_latency; then $(1) --low-latency; \
+  else echo "skipped the --low-latency run: /dev/cpu_dma_latency is not writable (needs root)"; fi
+
 bench-rpc: $(STAMP)
 	$(CARGO) bench -p graspd --bench rpc
+	$(call low_latency,$(CARGO) bench -p graspd --bench rpc --)
 
 # Retrain the shipped GraspLift policy from scratch (SAC, ~5 min on 2 cores) and export it.
 train-policy: $(STAMP)
@@ -86,7 +92,9 @@ train-policy: $(STAMP)
 
 bench-policy: release
 	$(CARGO) bench -p graspd --bench rpc -- --models-dir $(CURDIR)/models --policy grasp_lift
+	$(call low_latency,$(CARGO) bench -p graspd --bench rpc -- --models-dir $(CURDIR)/models --policy grasp_lift)
 	$(PY) -m graspd.bench_policy --model grasp_lift
+	$(call low_latency,$(PY) -m graspd.bench_policy --model grasp_lift)
 
 clean:
 	$(CARGO) clean

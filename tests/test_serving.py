@@ -3,9 +3,12 @@ drain on SIGTERM, the concurrency limit, and the unary deadline."""
 
 from __future__ import annotations
 
+import os
+import struct
 import time
 import urllib.request
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import grpc
 import numpy as np
@@ -85,3 +88,31 @@ def test_a_call_past_the_deadline_is_cut_with_deadline_exceeded() -> None:
         assert time.monotonic() - started < 2.5
         with server.client() as client:
             assert client.health() == "SERVING"
+
+
+def _cpu_latency_limit_us() -> int:
+    with open("/dev/cpu_dma_latency", "rb") as device:
+        return struct.unpack("i", device.read(4))[0]
+
+
+def test_low_latency_holds_the_cpu_latency_limit_while_serving() -> None:
+    """As root the server holds the 0 µs limit exactly while it runs; without write access to
+    the device it refuses to start and says why."""
+    device = Path("/dev/cpu_dma_latency")
+    if not (device.exists() and os.access(device, os.W_OK)):
+        with pytest.raises(RuntimeError) as err:
+            ServerProcess(args=["--low-latency"]).start()
+        assert "/dev/cpu_dma_latency" in str(err.value)
+        return
+    before = _cpu_latency_limit_us()
+    with ServerProcess(args=["--low-latency"]) as server:
+        assert _cpu_latency_limit_us() == 0
+        with server.client() as client:
+            assert client.health() == "SERVING"
+            target = client.forward_kinematics("ur5e", [0.3, -1.2, 1.4, -1.6, -1.5, 0.2])
+            [solution] = client.solve_ik("ur5e", target)
+            assert solution.solved, solution.message
+        assert "idle cores poll" in server.log()
+        server.terminate()
+        assert server.wait(timeout=30) == 0
+    assert _cpu_latency_limit_us() == before

@@ -1,9 +1,11 @@
 //! Round trips over loopback gRPC against an in-process server (PROTOCOLS §1 and §4): SolveIK
 //! for one UR5e target per call and for batches of 1000, StepPolicy unary, and StreamPolicy
-//! paced at 1 kHz. Prints a table, then one JSON object per row.
+//! paced at 1 kHz beside the same pacing with no call (what the machine misses by itself).
+//! `--low-latency` serves with the CPU latency limit held at 0 µs. Prints a table, then one
+//! JSON object per row.
 //!
 //! `cargo bench -p graspd --bench rpc -- [--policy NAME] [--models-dir DIR] [--calls N]
-//! [--torch-threads N]`
+//! [--torch-threads N] [--low-latency]`
 
 // A benchmark harness, not library code: a failed call should stop it loudly.
 #![allow(clippy::indexing_slicing, clippy::expect_used, missing_docs)]
@@ -165,6 +167,22 @@ fn sleep_until(due: Instant) {
     }
 }
 
+/// CPU time the hypervisor has taken from this machine so far, ms (`/proc/stat`'s steal, in
+/// 10 ms ticks); `None` off Linux.
+fn steal_ms() -> Option<u64> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let ticks: u64 = stat.lines().next()?.split_whitespace().nth(8)?.parse().ok()?;
+    Some(ticks * 10)
+}
+
+/// Steal since `before`, as JSON (`null` when unknown).
+fn steal_since(before: Option<u64>) -> String {
+    match (before, steal_ms()) {
+        (Some(before), Some(now)) => now.saturating_sub(before).to_string(),
+        _ => "null".to_owned(),
+    }
+}
+
 // The client runs alone on one thread, like a robot cell's control process.
 #[tokio::main(flavor = "current_thread")]
 async fn main() -> anyhow::Result<()> {
@@ -176,9 +194,11 @@ async fn main() -> anyhow::Result<()> {
     let torch_threads: usize = arg("--torch-threads")
         .and_then(|t| t.parse().ok())
         .unwrap_or(1);
+    let low_latency = std::env::args().any(|a| a == "--low-latency");
     let config = Config {
         metrics_listen: None,
         torch_threads,
+        low_latency,
         models_dir: models_dir.clone(),
         robots_dir: repo.join("robots"),
         log_level: "warn".into(),
@@ -187,6 +207,9 @@ async fn main() -> anyhow::Result<()> {
     let server = start_server(config)?;
     let addr = server.grpc;
     let channel = loop {
+        if server.thread.is_finished() {
+            anyhow::bail!("the server stopped before it answered (its error is above)");
+        }
         if let Ok(channel) = Channel::from_shared(format!("http://{addr}"))?
             .tcp_nodelay(true)
             .connect()
@@ -312,9 +335,29 @@ async fn main() -> anyhow::Result<()> {
             )));
         }
 
-        // StreamPolicy paced at 1 kHz for 10 s: a tick is missed when its answer is not back
-        // before the next tick is due.
+        // The pacing alone, no RPC: how often this machine wakes a 1 kHz loop more than a
+        // period late by itself. Every StreamPolicy miss below beyond this is the service's.
         let ticks = 10_000_u64;
+        let period = Duration::from_millis(1);
+        let steal_before = steal_ms();
+        let mut lateness = Vec::with_capacity(ticks as usize);
+        let start = Instant::now();
+        for tick in 0..ticks {
+            let due = start + period * tick as u32;
+            sleep_until(due);
+            lateness.push(Instant::now().saturating_duration_since(due).as_secs_f64() * 1e6);
+        }
+        let steal = steal_since(steal_before);
+        let floor_missed = lateness.iter().filter(|&&late| late > 1000.0).count();
+        let late_max = lateness.iter().copied().fold(0.0, f64::max);
+        let (late_p50, late_p99, _) = stats(lateness);
+        rows.push((format!("1 kHz pacing alone, {floor_missed} missed"), late_p50, late_p99, format!(
+            r#"{{"protocol":"policy","rpc":"none (pacing only)","calls":{ticks},"late_p50_us":{late_p50:.1},"late_p99_us":{late_p99:.1},"late_max_us":{late_max:.0},"missed_ticks":{floor_missed},"steal_ms":{steal}}}"#
+        )));
+
+        // StreamPolicy paced at 1 kHz for 10 s: a tick is missed when its answer is not back
+        // before the next tick is due; `missed_before_send` of them were already missed when
+        // the loop woke to send.
         let (tx, rx) = tokio::sync::mpsc::channel::<pb::PolicyStreamRequest>(4);
         let mut answers = client
             .stream_policy(tokio_stream::wrappers::ReceiverStream::new(rx))
@@ -322,8 +365,9 @@ async fn main() -> anyhow::Result<()> {
             .into_inner();
         let mut us = Vec::with_capacity(ticks as usize);
         let mut inference = Vec::with_capacity(ticks as usize);
-        let mut missed = 0_u64;
-        let period = Duration::from_millis(1);
+        let mut lateness = Vec::with_capacity(ticks as usize);
+        let (mut missed, mut missed_before_send) = (0_u64, 0_u64);
+        let steal_before = steal_ms();
         let start = Instant::now();
         for sequence in 0..ticks {
             let due = start + period * sequence as u32;
@@ -347,15 +391,22 @@ async fn main() -> anyhow::Result<()> {
             inference.push(f64::from(answer.inference_us));
             let now = Instant::now();
             us.push((now - sent).as_secs_f64() * 1e6);
+            lateness.push((now - due).as_secs_f64() * 1e6);
             if now > due + period {
                 missed += 1;
+                if sent > due + period {
+                    missed_before_send += 1;
+                }
             }
         }
         drop(tx);
+        let steal = steal_since(steal_before);
         let (p50, p99, _) = stats(us);
         let inference_p50 = stats(inference).0;
+        let late_max = lateness.iter().copied().fold(0.0, f64::max);
+        let (_, late_p99, _) = stats(lateness);
         rows.push((format!("StreamPolicy 1 kHz, {missed} missed"), p50, p99, format!(
-            r#"{{"protocol":"policy","rpc":"StreamPolicy","model":"{policy}","calls":{ticks},"p50_us":{p50:.1},"p99_us":{p99:.1},"missed_ticks":{missed},"inference_p50_us":{inference_p50:.0}}}"#
+            r#"{{"protocol":"policy","rpc":"StreamPolicy","model":"{policy}","calls":{ticks},"p50_us":{p50:.1},"p99_us":{p99:.1},"missed_ticks":{missed},"missed_before_send":{missed_before_send},"late_p99_us":{late_p99:.1},"late_max_us":{late_max:.0},"steal_ms":{steal},"inference_p50_us":{inference_p50:.0}}}"#
         )));
     } else {
         rows.push((
@@ -381,6 +432,9 @@ async fn main() -> anyhow::Result<()> {
         writeln!(out, "{label:<36} {p50:>10.1} {p99:>10.1}")?;
     }
     for (_, _, _, json) in &rows {
+        // Every row says under which serving settings it ran.
+        let settings = format!(r#","torch_threads":{torch_threads},"low_latency":{low_latency}}}"#);
+        let json = json.strip_suffix('}').map_or_else(|| json.clone(), |j| format!("{j}{settings}"));
         writeln!(out, "{json}")?;
     }
     Ok(())

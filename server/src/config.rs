@@ -57,6 +57,10 @@ pub struct Config {
     pub device: DeviceChoice,
     /// libtorch's intra-op threads on the CPU (small models answer fastest on one).
     pub torch_threads: usize,
+    /// Hold the CPU latency limit at 0 µs while serving (Linux `/dev/cpu_dma_latency`): idle
+    /// cores poll instead of sleeping, so a call on an idle machine starts on a warm core.
+    /// Costs an always-busy core; needs root or write access to the device.
+    pub low_latency: bool,
     /// Log line format.
     pub log_format: LogFormat,
     /// Log filter in `tracing` syntax, e.g. `info` or `graspd=debug`.
@@ -89,6 +93,7 @@ impl Default for Config {
             robots_dir: PathBuf::from("robots"),
             device: DeviceChoice::Auto,
             torch_threads: 1,
+            low_latency: false,
             log_format: LogFormat::Text,
             log_level: "info".to_owned(),
             rerun: RerunTarget::Off,
@@ -209,6 +214,8 @@ mod tests {
         assert_eq!(config.device, DeviceChoice::Cpu);
         assert_eq!(config.log_format, LogFormat::Json);
         assert_eq!(config.max_message_bytes, DEFAULT_MAX_MESSAGE_BYTES);
+        assert!(!config.low_latency);
+        assert!(Config::from_toml("low_latency = true").unwrap().low_latency);
     }
 
     #[test]

@@ -5,6 +5,7 @@
 //! (`graspd_kinematics`, `learned`); nothing in the domain knows of gRPC.
 
 pub mod config;
+pub mod cpu_latency;
 pub mod inspect;
 pub mod learned;
 pub mod planning;

@@ -67,6 +67,10 @@ struct ServeArgs {
     /// libtorch CPU threads.
     #[arg(long, env = "GRASPD_TORCH_THREADS")]
     torch_threads: Option<usize>,
+    /// Hold the CPU latency limit at 0 µs while serving (`/dev/cpu_dma_latency`): idle cores
+    /// poll, so calls on an idle machine start at once. Needs root.
+    #[arg(long, env = "GRASPD_LOW_LATENCY", num_args = 0..=1, default_missing_value = "true")]
+    low_latency: Option<bool>,
     /// Log line format.
     #[arg(long, env = "GRASPD_LOG_FORMAT")]
     log_format: Option<LogFormat>,
@@ -120,6 +124,7 @@ impl ServeArgs {
             robots_dir,
             device,
             torch_threads,
+            low_latency,
             log_format,
             log_level,
             rerun

@@ -13,6 +13,7 @@ use tonic::transport::Server;
 use tonic::transport::server::TcpIncoming;
 
 use crate::config::Config;
+use crate::cpu_latency::{self, CpuLatencyRequest};
 use crate::inspect::Inspector;
 use crate::learned::{self, ModelRegistry};
 use crate::robots::RobotRegistry;
@@ -60,6 +61,17 @@ pub async fn serve_on(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
     config.validate()?;
+    // Held until the server stops: the kernel ends the request when the device closes.
+    let _cpu_latency = if config.low_latency {
+        let request = CpuLatencyRequest::hold_zero()?;
+        tracing::info!(
+            device = cpu_latency::DEVICE,
+            "low latency: CPU latency limit held at 0 µs, idle cores poll"
+        );
+        Some(request)
+    } else {
+        None
+    };
     let device = learned::resolve_device(config.device)?;
     learned::set_cpu_threads(config.torch_threads);
     let models = ModelRegistry::load_dir(&config.models_dir, device)?;

@@ -62,10 +62,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ticks", type=int, default=10_000)
     parser.add_argument("--model", default="grasp_lift")
     parser.add_argument("--binary", type=Path, default=REPO_ROOT / "target" / "release" / "graspd")
+    parser.add_argument("--low-latency", action="store_true",
+                        help="serve with the CPU latency limit held at 0 µs (needs root)")
     args = parser.parse_args(argv)
 
     rows: list[dict] = []
-    with ServerProcess(binary=args.binary) as server, server.client(timeout=10) as client:
+    server_args = ["--low-latency"] if args.low_latency else []
+    with (ServerProcess(binary=args.binary, args=server_args) as server,
+          server.client(timeout=10) as client):
         model = next((m for m in client.list_models() if m.name == args.model), None)
         if model is None:
             _out(f"no model named {args.model}")
@@ -91,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         label = f"{row['rpc']}" + (" 1 kHz" if row["rpc"] == "StreamPolicy" else "")
         _out(f"{label:<36} {row['p50_us']:>10.1f} {row['p99_us']:>10.1f} {row['missed_ticks']:>8}")
     for row in rows:
-        _out(json.dumps(row))
+        _out(json.dumps({**row, "low_latency": args.low_latency}))
     return 0
 
 
