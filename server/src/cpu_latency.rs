@@ -92,7 +92,8 @@ mod tests {
 
     #[test]
     fn a_device_that_is_not_there_is_named() {
-        let err = CpuLatencyRequest::hold(Path::new("/nonexistent/cpu_dma_latency"), 0).unwrap_err();
+        let err =
+            CpuLatencyRequest::hold(Path::new("/nonexistent/cpu_dma_latency"), 0).unwrap_err();
         let text = err.to_string();
         assert!(text.contains("/nonexistent/cpu_dma_latency"), "{text}");
         assert!(text.contains("low_latency"), "{text}");
