@@ -66,6 +66,11 @@ fmt: $(STAMP)
 
 bench: bench-ik bench-rpc bench-plan
 
+# The latency benches run twice: as served by default, then with `low_latency` (idle cores
+# poll), which needs write access to /dev/cpu_dma_latency.
+low_latency = if test -w /dev/cpu_dma_latency; then $(1) --low-latency; \
+  else echo "skipped the --low-latency run: /dev/cpu_dma_latency is not writable (needs root)"; fi
+
 # The IK protocol with its peers in the same run (ik-geo builds nlopt with the venv's cmake).
 bench-ik: $(STAMP)
 	@mkdir -p target
@@ -75,13 +80,9 @@ bench-ik: $(STAMP)
 
 bench-plan: release
 	$(PY) -m graspd.bench_plan
+	$(call low_latency,$(PY) -m graspd.bench_plan --gpd-calls 0)
 
 # SolveIK single vs batch, StepPolicy and StreamPolicy (1 kHz) over loopback, in-process server.
-# Each loopback bench runs twice: as served by default, then with `low_latency` (idle cores
-# poll), which needs write access to /dev/cpu_dma_latency.
-low_latency = if test -w /dev/cpu_dma_latency; then $(1) --low-latency; \
-  else echo "skipped the --low-latency run: /dev/cpu_dma_latency is not writable (needs root)"; fi
-
 bench-rpc: $(STAMP)
 	$(CARGO) bench -p graspd --bench rpc
 	$(call low_latency,$(CARGO) bench -p graspd --bench rpc --)

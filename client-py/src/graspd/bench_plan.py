@@ -53,7 +53,7 @@ def _measure(client, kwargs: dict, calls: int, warmup: int) -> tuple[list[float]
 def _gpd_row(points: np.ndarray, calls: int) -> dict | None:
     detect = os.environ.get("GPD_DETECT")
     config = os.environ.get("GPD_CONFIG")
-    if not detect or not config:
+    if not detect or not config or calls == 0:
         return None
     from graspd.cloud_io import import_open3d
 
@@ -92,6 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--gpd-calls", type=int, default=3)
     parser.add_argument("--binary", type=Path, default=REPO_ROOT / "target" / "release" / "graspd")
+    parser.add_argument("--low-latency", action="store_true",
+                        help="serve with the CPU latency limit held at 0 µs (needs root)")
     args = parser.parse_args(argv)
 
     frame = simulate_frame(seed=args.seed, objects="700-999", clutter=5, rgb=False)
@@ -102,7 +104,9 @@ def main(argv: list[str] | None = None) -> int:
         "depth": {"depth": frame.depth_mm, "intrinsics": (k.fx, k.fy, k.cx, k.cy)},
     }
     rows = []
-    with ServerProcess(binary=args.binary) as server, server.client(timeout=60) as client:
+    server_args = ["--low-latency"] if args.low_latency else []
+    with (ServerProcess(binary=args.binary, args=server_args) as server,
+          server.client(timeout=60) as client):
         for name, form in forms.items():
             kwargs = {**form, "world_from_camera": frame.world_from_camera,
                       "workspace": WORKSPACE, "max_grasps": 10, "seed": args.seed}
@@ -110,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
             count = int(points.shape[0]) if name == "cloud" else int(frame.depth_mm.size)
             rows.append({"protocol": "plan", "planner": "graspd", "input": name, "points": count,
                          "calls": args.calls, "p50_ms": round(_percentile(latencies, 50), 3),
-                         "p99_ms": round(_percentile(latencies, 99), 3), "stages": stages})
+                         "p99_ms": round(_percentile(latencies, 99), 3), "stages": stages,
+                         "low_latency": args.low_latency})
     gpd = _gpd_row(points, args.gpd_calls)
     if gpd:
         rows.append(gpd)
@@ -120,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
              f"{row['p50_ms']:>8.2f} {row['p99_ms']:>8.2f}")
         if row["stages"]:
             _out("         " + "  ".join(f"{k} {v:.2f}" for k, v in row["stages"].items()))
-    if not gpd:
+    if not gpd and args.gpd_calls:
         _out("(no GPD row: set GPD_DETECT and GPD_CONFIG to a GPD build to add the peer)")
     for row in rows:
         _out(json.dumps(row))
