@@ -99,20 +99,13 @@ mod tests {
         assert!(text.contains("low_latency"), "{text}");
     }
 
-    fn is_root() -> bool {
-        std::fs::read_to_string("/proc/self/status").is_ok_and(|status| {
-            status
-                .lines()
-                .any(|line| line.starts_with("Uid:") && line.split_whitespace().nth(2) == Some("0"))
-        })
-    }
-
-    /// On Linux as root the kernel takes the request and drops it with the file; elsewhere the
-    /// refusal says what is missing.
+    /// Where the device can be written (Linux, as root) the kernel takes the request and drops
+    /// it with the file; elsewhere the refusal says what is missing.
     #[test]
     fn the_kernel_holds_the_limit_while_the_request_lives() {
         let device = Path::new(DEVICE);
-        if !(device.exists() && is_root()) {
+        let writable = std::fs::OpenOptions::new().write(true).open(device).is_ok();
+        if !writable {
             let err = CpuLatencyRequest::hold_zero().unwrap_err();
             assert!(err.to_string().contains(DEVICE), "{err}");
             return;
