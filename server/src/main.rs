@@ -69,7 +69,8 @@ struct ServeArgs {
     torch_threads: Option<usize>,
     /// Hold the CPU latency limit at 0 µs while serving (`/dev/cpu_dma_latency`): idle cores
     /// poll, so calls on an idle machine start at once. Needs root.
-    #[arg(long, env = "GRASPD_LOW_LATENCY", num_args = 0..=1, default_missing_value = "true")]
+    #[arg(long, env = "GRASPD_LOW_LATENCY", num_args = 0..=1, default_missing_value = "true",
+          value_parser = clap::builder::BoolishValueParser::new())]
     low_latency: Option<bool>,
     /// Log line format.
     #[arg(long, env = "GRASPD_LOG_FORMAT")]
