@@ -162,3 +162,42 @@ def test_tiny_end_to_end_evaluation(server, capsys) -> None:  # type: ignore[no-
     lines = out.splitlines()
     assert lines[0].startswith("grasp success, clutter 1, objects hard, seed 7, retries 3")
     assert "ranking" in lines[1]
+
+
+def test_planned_hands_clear_the_table_in_physics(server) -> None:  # type: ignore[no-untyped-def]
+    """Objects a centimetre or two tall: every hand PlanGrasps returns, placed at its TCP pose
+    with the fingers open, keeps off PyBullet's table (the planner's hand model holds for the
+    Franka Hand's collision meshes)."""
+    import pybullet as p
+
+    from graspd.eval.grasps import WORKSPACE
+    from graspd.sim.camera import SimulatedD435, sample_camera_pose
+    from graspd.sim.hand import MAX_WIDTH, FrankaHand, world_from_hand_of_tcp
+    from graspd.sim.objects import ObjectSet, ObjectSpec, Placement, Primitive, PrimitiveKind
+    from graspd.sim.scene import make_scene
+
+    shapes = [Primitive(PrimitiveKind.BOX, (0.06, 0.04, 0.015)),
+              Primitive(PrimitiveKind.RING, (0.03, 0.008, 0.0)),
+              Primitive(PrimitiveKind.PLATE, (0.07, 0.05, 0.008))]
+    checked = 0
+    with server.client() as client:
+        for seed, shape in enumerate(shapes):
+            spec = ObjectSpec(f"low-{shape.kind}", ObjectSet.HARD, primitive=shape,
+                              placement=Placement.UPRIGHT)
+            with make_scene([spec], seed=seed, count=1) as scene:
+                camera = SimulatedD435(scene.client_id)
+                k = camera.intrinsics
+                world_from_camera = sample_camera_pose(np.random.default_rng(seed))
+                frame = camera.capture(world_from_camera, seed=seed)
+                plan = client.plan_grasps(depth=frame.depth_mm, intrinsics=(k.fx, k.fy, k.cx, k.cy),
+                                          world_from_camera=world_from_camera,
+                                          workspace=WORKSPACE, max_grasps=10, seed=seed)
+                for grasp in plan.grasps:
+                    hand = FrankaHand(scene.client_id, world_from_hand_of_tcp(grasp.tcp_in_world),
+                                      width=MAX_WIDTH)
+                    p.performCollisionDetection(physicsClientId=scene.client_id)
+                    touching = hand.touches(scene.table_id)
+                    hand.remove()
+                    assert not touching, (shape, grasp.tcp_in_world, grasp.width)
+                    checked += 1
+    assert checked >= 10, checked

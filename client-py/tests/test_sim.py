@@ -23,7 +23,9 @@ from graspd.sim.hand import (  # noqa: E402
     HAND_TCP_Z,
     FrankaHand,
     hand_urdf,
+    tcp_of_grasp,
     world_from_hand_of_grasp,
+    world_from_hand_of_tcp,
 )
 from graspd.sim.objects import (  # noqa: E402
     ObjectSet,
@@ -361,9 +363,25 @@ def test_hand_closes_along_the_grasp_y_axis() -> None:
 
 def _box_grasp(scene: Scene, body_id: int, offset: tuple[float, float, float] = (0, 0, 0),
                turn: float = 0.0) -> np.ndarray:
+    """The TCP pose of a top-down grasp centred on the box (pads on its centre)."""
     pose = scene.world_from_object(body_id)
     yaw = np.arctan2(pose[1, 0], pose[0, 0]) + turn
-    return _top_down_grasp(pose[:3, 3] + np.asarray(offset), yaw)
+    return tcp_of_grasp(_top_down_grasp(pose[:3, 3] + np.asarray(offset), yaw))
+
+
+def test_a_tcp_pose_and_its_grasp_frame_put_the_hand_in_one_place() -> None:
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        grasp = np.eye(4)
+        grasp[:3, :3] = random_rotation(rng)
+        grasp[:3, 3] = rng.uniform(-0.5, 0.5, 3)
+        tcp = tcp_of_grasp(grasp)
+        # Tool axes: z = approach (grasp x), y = closing axis, origin on the contacts' midpoint.
+        np.testing.assert_allclose(tcp[:3, 2], grasp[:3, 0], atol=1e-12)
+        np.testing.assert_allclose(tcp[:3, 1], grasp[:3, 1], atol=1e-12)
+        np.testing.assert_allclose(tcp[:3, 3], grasp[:3, 3], atol=1e-12)
+        np.testing.assert_allclose(world_from_hand_of_tcp(tcp), world_from_hand_of_grasp(grasp),
+                                   atol=1e-12)
 
 
 def test_top_down_grasp_of_a_box_succeeds_and_beside_it_fails() -> None:
@@ -400,7 +418,8 @@ def test_clutter_clearing_runs() -> None:
     with make_scene(random_urdfs("0-699"), seed=2, count=5) as scene:
         for body_id in scene.object_ids:
             pose = scene.world_from_object(body_id)
-            result = run_grasp_trial(scene, _top_down_grasp(pose[:3, 3], 0.0), 0.05)
+            result = run_grasp_trial(scene, tcp_of_grasp(_top_down_grasp(pose[:3, 3], 0.0)),
+                                     0.05)
             assert result.failure is None or isinstance(result.failure, Failure)
             if result.success:
                 scene.remove_object(body_id)

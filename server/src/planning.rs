@@ -414,12 +414,15 @@ mod tests {
             .fold(f64::INFINITY, f64::min)
     }
 
-    /// What every answer must satisfy: the hand stays above the table (the fitted plane is
-    /// within a noise band of z = 0) and the opening fits the gripper.
+    /// What every answer must satisfy: the hand keeps clear of the table (it keeps 2 mm from the
+    /// fitted plane, which lies within a millimetre of z = 0) and the opening fits the gripper.
     fn check_common(out: &PlanOut, gripper: &Gripper) {
         for g in &out.grasps {
             let lowest = lowest_point_of_hand(g, gripper);
-            assert!(lowest > -0.002, "hand reaches {lowest} m, below the table");
+            assert!(
+                lowest > 0.001,
+                "hand reaches {lowest} m, too close to the table"
+            );
             assert!(g.grasp.candidate.width <= gripper.max_width);
         }
     }
@@ -601,7 +604,10 @@ mod tests {
     #[test]
     fn thin_plate_lying_flat_is_grasped_across_its_width_clear_of_the_table() {
         // 8 mm thick, 4 cm wide (y), 12 cm long (x), lying flat: only the 4 cm fits the hand,
-        // from above, with the fingertips beside the plate's edges above the table.
+        // from above, with the fingertips beside the plate's edges just above the table. (The
+        // camera sees neither long edge face, so force closure is unobservable and the ranking
+        // may put a narrower pinch across a corner first: the test asks that the grasp across
+        // the width is offered, not that it comes first.)
         let half = Vector3::new(0.06, 0.02, 0.004);
         let (out, gripper) = plan_one(resting_box(&half), 0.3);
         check_common(&out, &gripper);
@@ -610,18 +616,20 @@ mod tests {
             let extent = box_extent(&half, &closing(g).normalize());
             assert!(width < extent + OVER, "width {width}, extent {extent}");
         }
-        let best = &out.grasps[0];
-        let angle = angle_deg(&closing(best), &Vector3::y());
-        assert!(angle < 12.0, "best closes {angle}° off the width");
-        let width = f64::from(best.grasp.candidate.width);
-        assert!(
-            width > 0.04 - SHORT && width < 0.04 + OVER,
-            "best width {width}"
-        );
-        let approach = best.world_from_grasp.rotation * Vector3::x();
-        assert!(
-            approach.z < -0.9,
-            "best approach {approach:?} is not from above"
-        );
+        let across = out
+            .grasps
+            .iter()
+            .filter(|g| angle_deg(&closing(g), &Vector3::y()) < 12.0)
+            .collect::<Vec<_>>();
+        assert!(!across.is_empty(), "no grasp across the width");
+        for g in across {
+            let width = f64::from(g.grasp.candidate.width);
+            assert!(
+                width > 0.04 - SHORT && width < 0.04 + OVER,
+                "width {width} across the 4 cm"
+            );
+            let approach = g.world_from_grasp.rotation * Vector3::x();
+            assert!(approach.z < -0.9, "approach {approach:?} is not from above");
+        }
     }
 }

@@ -46,7 +46,7 @@ def _grasp_demo(client, seed: int) -> None:  # type: ignore[no-untyped-def]
             _print("no grasp to execute")
             return
         best = result.grasps[0]
-        trial = run_grasp_trial(scene, best.pose_in_world, best.width)
+        trial = run_grasp_trial(scene, best.tcp_in_world, best.width)
         verdict = "held" if trial.success else f"failed ({trial.failure})"
         _print(f"executed #0 in PyBullet: {verdict}; object {trial.object_height:.3f} m above "
                "the table")

@@ -174,10 +174,12 @@ pub fn place(
 ) -> Result<Candidate, Rejection> {
     let opening = gripper.max_width;
     let mut why = Rejection::Empty;
+    // The table as a solid whose top lies `table_clearance` above the fitted plane
+    // (n·p + d = 0, so that top is the plane n·p = c − d, through the point n·(c − d)).
     let table = scene.table.map(|plane| {
         (
             HalfSpace::new(vec3(&plane.normal)),
-            Pose::from_translation(vec3(&(-plane.normal * (plane.d + params.table_clearance)))),
+            Pose::from_translation(vec3(&(plane.normal * (params.table_clearance - plane.d)))),
         )
     });
     let q = UnitQuaternion::from_rotation_matrix(rotation);
@@ -429,5 +431,36 @@ pub(crate) mod tests {
             ),
             Err(Rejection::Collided)
         );
+    }
+
+    #[test]
+    fn the_hand_keeps_its_clearance_above_the_table() {
+        // The cube's top is at 4 cm; a fingertip 3.7 cm below it stops 3 mm above the table
+        // (clear of the 2 mm clearance), one 3.9 cm below it stops 1 mm above (too close).
+        let scene = cube_scene();
+        let g = Gripper::franka_hand();
+        let origin = Point3::new(0.0, 0.0, 0.04);
+        let mut scratch = Scratch::default();
+        for (tip, clear) in [(0.037, true), (0.039, false)] {
+            let at = PlacementParams {
+                tips: [tip; 3],
+                ..params()
+            };
+            gather(&scene, &g, &origin, &top_down(), &at.tips, &mut scratch);
+            let placed = place(
+                &scene,
+                &g,
+                &origin,
+                &top_down(),
+                &at,
+                Source::NormalAligned,
+                &scratch,
+            );
+            if clear {
+                assert!(placed.is_ok(), "tip {tip}: {placed:?}");
+            } else {
+                assert_eq!(placed, Err(Rejection::Collided), "tip {tip}");
+            }
+        }
     }
 }

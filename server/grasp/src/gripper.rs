@@ -42,7 +42,10 @@ pub struct GripperError {
 }
 
 impl Gripper {
-    /// The Franka Emika Hand (datasheet: 80 mm stroke, TCP 103.4 mm from the flange).
+    /// The Franka Emika Hand (datasheet: 80 mm stroke, TCP 103.4 mm from the flange). How far
+    /// the fingertips reach past the TCP (10.8 mm) and how wide the palm is across the fingers'
+    /// width (68 mm) are measured on the hand's collision meshes in `franka_panda/panda.urdf`:
+    /// the lowest height at which the hand, straight down or sideways, keeps off a table.
     pub fn franka_hand() -> Self {
         Self {
             name: "franka_hand".to_owned(),
@@ -52,10 +55,10 @@ impl Gripper {
             finger_width: 0.02,
             finger_thickness: 0.01,
             palm_depth: 0.06,
-            palm_width: 0.06,
+            palm_width: 0.068,
             palm_length: 0.204,
             flange_to_tcp: 0.1034,
-            tcp_to_fingertip: 0.009,
+            tcp_to_fingertip: 0.0108,
         }
     }
 

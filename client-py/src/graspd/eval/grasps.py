@@ -145,7 +145,7 @@ def run_scene(client: Any, specs: Sequence[Any], config: EvalConfig, scene_index
             any_success, failure, tries, held_name = False, None, 0, None
             for grasp in grasps[: 1 + config.retries]:
                 tries += 1
-                result = run_grasp_trial(scene, grasp.pose_in_world, grasp.width)
+                result = run_grasp_trial(scene, grasp.tcp_in_world, grasp.width)
                 if first is None:
                     first = result.success
                     failure = None if result.success else str(result.failure)

@@ -10,9 +10,12 @@ Hand frame (``panda_hand``): z along the fingers, the fingers open along ±y, x 
 joints sit 58.4 mm along z; the finger pads span 35–54 mm beyond that, so their centre, the TCP,
 is ~0.1034 m along z (Franka's own TCP offset, :data:`HAND_TCP_Z`).
 
+The server returns each grasp's TCP pose (``tcp_in_world``: z = approach, y = closing axis,
+x = y × z), the pose a robot cell sends and the hand the planner checked for collisions; the hand
+frame has the same axes and sits :data:`HAND_TCP_Z` behind it (:func:`world_from_hand_of_tcp`).
 graspd's grasp frame (origin between the fingertip contacts, x = approach, y = closing axis,
-z = x × y) maps to the hand frame by :func:`hand_from_grasp`: hand z = grasp x, hand y = grasp y,
-hand x = −grasp z, and the hand origin sits :data:`HAND_TCP_Z` behind the grasp origin.
+z = x × y) maps to the hand frame by :func:`grasp_from_hand` (hand z = grasp x, hand y = grasp y,
+hand x = −grasp z) with the pads centred on the contacts; :func:`tcp_of_grasp` gives that TCP.
 """
 
 from __future__ import annotations
@@ -37,7 +40,9 @@ __all__ = [
     "FrankaHand",
     "grasp_from_hand",
     "hand_urdf",
+    "tcp_of_grasp",
     "world_from_hand_of_grasp",
+    "world_from_hand_of_tcp",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -64,8 +69,21 @@ def grasp_from_hand() -> FloatArray:
 
 
 def world_from_hand_of_grasp(world_from_grasp: npt.ArrayLike) -> FloatArray:
-    """Where the hand frame goes for a grasp given in the world frame."""
+    """Where the hand frame goes for a grasp given in the world frame, pads on the contacts."""
     return np.asarray(world_from_grasp, dtype=np.float64) @ grasp_from_hand()
+
+
+def world_from_hand_of_tcp(world_from_tcp: npt.ArrayLike) -> FloatArray:
+    """Where the hand frame goes for a TCP pose (the server's ``tcp_in_world``)."""
+    tcp_from_hand = np.eye(4)
+    tcp_from_hand[2, 3] = -HAND_TCP_Z
+    return np.asarray(world_from_tcp, dtype=np.float64) @ tcp_from_hand
+
+
+def tcp_of_grasp(world_from_grasp: npt.ArrayLike) -> FloatArray:
+    """The TCP pose that centres the finger pads on a grasp frame's contacts."""
+    return world_from_hand_of_grasp(world_from_grasp) @ np.linalg.inv(
+        world_from_hand_of_tcp(np.eye(4)))
 
 
 def hand_urdf(*, finger_friction: float = 0.5, directory: str | Path | None = None) -> Path:

@@ -7,9 +7,10 @@ lift 20 cm; hold 1 s; shake ±5 cm along the world x, y and z axes, 0.5 s each. 
 grasped object's lowest collision vertex is at least 10 cm above the table and the object is
 between the fingers (touching both).
 
-Grasps are graspd grasp frames in the world: origin at the midpoint between the fingertip
-contacts, x = approach (palm → object), y = closing axis, z = x × y, plus the width at the
-contacts (see :mod:`graspd.sim.hand` for the mapping to the Franka Hand).
+A trial executes a grasp's TCP pose as the server returns it (``tcp_in_world``: z = approach,
+y = closing axis), which is where the planner checked the hand, plus the width at the contacts;
+:func:`graspd.sim.hand.tcp_of_grasp` turns a grasp frame into the TCP pose that centres the pads
+on its contacts (see :mod:`graspd.sim.hand`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import numpy as np
 import numpy.typing as npt
 import pybullet as p
 
-from graspd.sim.hand import FINGER_JOINTS, MAX_WIDTH, FrankaHand, world_from_hand_of_grasp
+from graspd.sim.hand import FINGER_JOINTS, MAX_WIDTH, FrankaHand, world_from_hand_of_tcp
 from graspd.sim.scene import TABLE_TOP_Z, Scene
 
 __all__ = [
@@ -147,18 +148,18 @@ def _held_object(scene: Scene, hand: FrankaHand) -> int | None:
     return best
 
 
-def run_grasp_trial(scene: Scene, world_from_grasp: npt.ArrayLike, width: float, *,
+def run_grasp_trial(scene: Scene, world_from_tcp: npt.ArrayLike, width: float, *,
                     options: TrialOptions | None = None, keep_hand: bool = False) -> TrialResult:
-    """Execute the grasp ``world_from_grasp`` (4×4, grasp frame) of opening ``width`` (m).
+    """Execute a grasp: the hand's TCP at ``world_from_tcp`` (4×4), opening ``width`` (m).
 
     The scene is changed by the trial (objects may be pushed or lifted); the hand is removed
     afterwards unless ``keep_hand``. Remove a lifted object with ``scene.remove_object``.
     """
     o = options if options is not None else TrialOptions()
     started = time.perf_counter()
-    grasp = np.asarray(world_from_grasp, dtype=np.float64)
-    if grasp.shape != (4, 4):
-        raise ValueError(f"world_from_grasp: expected a 4x4 matrix, got shape {grasp.shape}")
+    tcp = np.asarray(world_from_tcp, dtype=np.float64)
+    if tcp.shape != (4, 4):
+        raise ValueError(f"world_from_tcp: expected a 4x4 matrix, got shape {tcp.shape}")
     ph = scene.physics
 
     def result(failure: Failure | None, run: _Run | None, hand: FrankaHand | None,
@@ -176,9 +177,9 @@ def run_grasp_trial(scene: Scene, world_from_grasp: npt.ArrayLike, width: float,
 
     if width > MAX_WIDTH:
         return result(Failure.TOO_WIDE, None, None)
-    world_from_hand = world_from_hand_of_grasp(grasp)
+    world_from_hand = world_from_hand_of_tcp(tcp)
     pre_grasp = world_from_hand.copy()
-    pre_grasp[:3, 3] -= o.pre_grasp_distance * grasp[:3, 0]
+    pre_grasp[:3, 3] -= o.pre_grasp_distance * tcp[:3, 2]
     hand = FrankaHand(scene.client_id, pre_grasp, width=max(o.open_width, width),
                       finger_friction=ph.finger_friction, grip_force=ph.grip_force,
                       max_force=o.max_force)
