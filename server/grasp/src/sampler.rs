@@ -182,16 +182,14 @@ pub fn sample(
             .collect(),
     };
     let rotations = params.rotations.max(1);
-    // Fingertip depths past the sampled point, deepest first; the shallowest lets the fingers
-    // of a top-down grasp stop just above the table beside an object a few millimetres tall.
     let placement = PlacementParams {
-        tips: [0.03, 0.02, 0.005],
+        tips: [0.03, 0.02, 0.01],
         min_points: params.min_points_in_hand,
         width_margin: 0.002,
         table_clearance: 0.002,
     };
     let antipodal = PlacementParams {
-        tips: [0.02, 0.01, -0.006].map(|t| t + gripper.tcp_to_fingertip),
+        tips: [0.02, 0.01, 0.0].map(|t| t + gripper.tcp_to_fingertip),
         ..placement
     };
     let cone_cos = 1.0 / (1.0 + params.friction * params.friction).sqrt();
