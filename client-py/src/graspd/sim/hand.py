@@ -82,8 +82,9 @@ def world_from_hand_of_tcp(world_from_tcp: npt.ArrayLike) -> FloatArray:
 
 def tcp_of_grasp(world_from_grasp: npt.ArrayLike) -> FloatArray:
     """The TCP pose that centres the finger pads on a grasp frame's contacts."""
-    return world_from_hand_of_grasp(world_from_grasp) @ np.linalg.inv(
-        world_from_hand_of_tcp(np.eye(4)))
+    hand_from_tcp = np.eye(4)
+    hand_from_tcp[2, 3] = HAND_TCP_Z
+    return world_from_hand_of_grasp(world_from_grasp) @ hand_from_tcp
 
 
 def hand_urdf(*, finger_friction: float = 0.5, directory: str | Path | None = None) -> Path:
