@@ -167,41 +167,48 @@ fn sleep_until(due: Instant) {
     }
 }
 
-/// CPU time the hypervisor has taken from this machine so far, ms (`/proc/stat`'s steal, in
-/// 10 ms ticks); `None` off Linux.
-fn steal_ms() -> Option<u64> {
-    let stat = std::fs::read_to_string("/proc/stat").ok()?;
-    let ticks: u64 = stat
-        .lines()
-        .next()?
-        .split_whitespace()
-        .nth(8)?
-        .parse()
-        .ok()?;
-    Some(ticks * 10)
+/// What a paced loop loses outside its own code, read before and after it: CPU time the
+/// hypervisor took from the machine (`/proc/stat`'s steal, in 10 ms ticks) and how long the
+/// loop's thread waited for a CPU inside it (`/proc/thread-self/schedstat`). `None` off Linux.
+struct Stalls {
+    steal_ms: Option<u64>,
+    run_delay_ms: Option<f64>,
 }
 
-/// How long this thread has waited for a CPU while runnable, ms (the guest scheduler's delay,
-/// `/proc/thread-self/schedstat`); `None` off Linux.
-fn run_delay_ms() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    let ns: f64 = stat.split_whitespace().nth(1)?.parse().ok()?;
-    Some(ns / 1e6)
-}
-
-/// Run delay since `before`, as JSON (`null` when unknown).
-fn run_delay_since(before: Option<f64>) -> String {
-    match (before, run_delay_ms()) {
-        (Some(before), Some(now)) => format!("{:.1}", now - before),
-        _ => "null".to_owned(),
+impl Stalls {
+    fn now() -> Self {
+        let steal = std::fs::read_to_string("/proc/stat").ok();
+        let schedstat = std::fs::read_to_string("/proc/thread-self/schedstat").ok();
+        Self {
+            steal_ms: steal.as_deref().and_then(|stat| {
+                let ticks: u64 = stat
+                    .lines()
+                    .next()?
+                    .split_whitespace()
+                    .nth(8)?
+                    .parse()
+                    .ok()?;
+                Some(ticks * 10)
+            }),
+            run_delay_ms: schedstat.as_deref().and_then(|stat| {
+                let ns: f64 = stat.split_whitespace().nth(1)?.parse().ok()?;
+                Some(ns / 1e6)
+            }),
+        }
     }
-}
 
-/// Steal since `before`, as JSON (`null` when unknown).
-fn steal_since(before: Option<u64>) -> String {
-    match (before, steal_ms()) {
-        (Some(before), Some(now)) => now.saturating_sub(before).to_string(),
-        _ => "null".to_owned(),
+    /// Both since `self`, as JSON fields (`null` when unknown).
+    fn json_since(&self) -> String {
+        let now = Self::now();
+        let steal = match (self.steal_ms, now.steal_ms) {
+            (Some(before), Some(now)) => now.saturating_sub(before).to_string(),
+            _ => "null".to_owned(),
+        };
+        let run_delay = match (self.run_delay_ms, now.run_delay_ms) {
+            (Some(before), Some(now)) => format!("{:.1}", now - before),
+            _ => "null".to_owned(),
+        };
+        format!(r#""steal_ms":{steal},"loop_run_delay_ms":{run_delay}"#)
     }
 }
 
@@ -363,8 +370,7 @@ async fn main() -> anyhow::Result<()> {
         // (`loop_run_delay_ms`).
         let ticks = 10_000_u64;
         let period = Duration::from_millis(1);
-        let steal_before = steal_ms();
-        let delay_before = run_delay_ms();
+        let stalls = Stalls::now();
         let mut lateness = Vec::with_capacity(ticks as usize);
         let start = Instant::now();
         for tick in 0..ticks {
@@ -372,13 +378,12 @@ async fn main() -> anyhow::Result<()> {
             sleep_until(due);
             lateness.push(Instant::now().saturating_duration_since(due).as_secs_f64() * 1e6);
         }
-        let steal = steal_since(steal_before);
-        let run_delay = run_delay_since(delay_before);
+        let stalled = stalls.json_since();
         let floor_missed = lateness.iter().filter(|&&late| late > 1000.0).count();
         let late_max = lateness.iter().copied().fold(0.0, f64::max);
         let (late_p50, late_p99, _) = stats(lateness);
         rows.push((format!("1 kHz pacing alone, {floor_missed} missed"), late_p50, late_p99, format!(
-            r#"{{"protocol":"policy","rpc":"none (pacing only)","calls":{ticks},"late_p50_us":{late_p50:.1},"late_p99_us":{late_p99:.1},"late_max_us":{late_max:.0},"missed_ticks":{floor_missed},"steal_ms":{steal},"loop_run_delay_ms":{run_delay}}}"#
+            r#"{{"protocol":"policy","rpc":"none (pacing only)","calls":{ticks},"late_p50_us":{late_p50:.1},"late_p99_us":{late_p99:.1},"late_max_us":{late_max:.0},"missed_ticks":{floor_missed},{stalled}}}"#
         )));
 
         // StreamPolicy paced at 1 kHz for 10 s: a tick is missed when its answer is not back
@@ -393,8 +398,7 @@ async fn main() -> anyhow::Result<()> {
         let mut inference = Vec::with_capacity(ticks as usize);
         let mut lateness = Vec::with_capacity(ticks as usize);
         let (mut missed, mut missed_before_send) = (0_u64, 0_u64);
-        let steal_before = steal_ms();
-        let delay_before = run_delay_ms();
+        let stalls = Stalls::now();
         let start = Instant::now();
         for sequence in 0..ticks {
             let due = start + period * sequence as u32;
@@ -427,14 +431,13 @@ async fn main() -> anyhow::Result<()> {
             }
         }
         drop(tx);
-        let steal = steal_since(steal_before);
-        let run_delay = run_delay_since(delay_before);
+        let stalled = stalls.json_since();
         let (p50, p99, _) = stats(us);
         let inference_p50 = stats(inference).0;
         let late_max = lateness.iter().copied().fold(0.0, f64::max);
         let (_, late_p99, _) = stats(lateness);
         rows.push((format!("StreamPolicy 1 kHz, {missed} missed"), p50, p99, format!(
-            r#"{{"protocol":"policy","rpc":"StreamPolicy","model":"{policy}","calls":{ticks},"p50_us":{p50:.1},"p99_us":{p99:.1},"missed_ticks":{missed},"missed_before_send":{missed_before_send},"late_p99_us":{late_p99:.1},"late_max_us":{late_max:.0},"steal_ms":{steal},"loop_run_delay_ms":{run_delay},"inference_p50_us":{inference_p50:.0}}}"#
+            r#"{{"protocol":"policy","rpc":"StreamPolicy","model":"{policy}","calls":{ticks},"p50_us":{p50:.1},"p99_us":{p99:.1},"missed_ticks":{missed},"missed_before_send":{missed_before_send},"late_p99_us":{late_p99:.1},"late_max_us":{late_max:.0},{stalled},"inference_p50_us":{inference_p50:.0}}}"#
         )));
     } else {
         rows.push((

@@ -1,7 +1,8 @@
 //! Inspection: records each PlanGrasps call to rerun (`graspd serve --rerun off|save:DIR|
 //! connect:ADDR`) — the input cloud, the filtered object cloud with normals, the table, every
 //! candidate coloured by score, the refused hand frames by reason, and the returned grasps as
-//! gripper shapes — under one entity path per call. It observes the pipeline and never changes it; off, it costs nothing.
+//! gripper shapes — under one entity path per call. It observes the pipeline and never changes
+//! it; off, it costs nothing.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};

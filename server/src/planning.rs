@@ -451,6 +451,27 @@ mod tests {
         2.0 * (0..3).map(|a| half[a] * axis[a].abs()).sum::<f64>()
     }
 
+    /// No opening exceeds the box's extent along its closing axis.
+    fn check_within_box(out: &PlanOut, half: &Vector3<f64>) {
+        for g in &out.grasps {
+            let axis = closing(g).normalize();
+            let width = f64::from(g.grasp.candidate.width);
+            let extent = box_extent(half, &axis);
+            assert!(
+                width < extent + OVER,
+                "width {width} past the extent {extent} along {axis:?}"
+            );
+        }
+    }
+
+    /// The grasps closing within 12° of `direction`.
+    fn closing_along<'a>(out: &'a PlanOut, direction: &Vector3<f64>) -> Vec<&'a GraspOut> {
+        out.grasps
+            .iter()
+            .filter(|g| angle_deg(&closing(g), direction) < 12.0)
+            .collect()
+    }
+
     /// Voxel centroids sit up to about a voxel inside a surface, so a measured opening can fall
     /// short of the true one by this much (and never exceed it by more than noise).
     const SHORT: f64 = 0.008;
@@ -462,23 +483,12 @@ mod tests {
         for azimuth in [0.0, 0.7] {
             let (out, gripper) = plan_one(resting_box(&half), azimuth);
             check_common(&out, &gripper);
-            // No opening exceeds the box's extent along its closing axis.
-            for g in &out.grasps {
-                let axis = closing(g).normalize();
-                let width = f64::from(g.grasp.candidate.width);
-                let extent = box_extent(&half, &axis);
-                assert!(
-                    width < extent + OVER,
-                    "width {width} past the extent {extent} along {axis:?}"
-                );
-            }
+            check_within_box(&out, &half);
             // Among them, a grasp normal to the two faces 3 cm apart, at that width.
             assert!(
-                out.grasps.iter().any(|g| {
+                closing_along(&out, &Vector3::x()).iter().any(|g| {
                     let width = f64::from(g.grasp.candidate.width);
-                    angle_deg(&closing(g), &Vector3::x()) < 12.0
-                        && width > 0.03 - SHORT
-                        && width < 0.03 + OVER
+                    width > 0.03 - SHORT && width < 0.03 + OVER
                 }),
                 "no grasp across the x faces"
             );
@@ -589,11 +599,7 @@ mod tests {
         let half = Vector3::new(0.003, 0.035, 0.025);
         let (out, gripper) = plan_one(resting_box(&half), 0.5);
         check_common(&out, &gripper);
-        let across = out
-            .grasps
-            .iter()
-            .filter(|g| angle_deg(&closing(g), &Vector3::x()) < 12.0)
-            .collect::<Vec<_>>();
+        let across = closing_along(&out, &Vector3::x());
         assert!(!across.is_empty(), "no grasp across the thickness");
         for g in across {
             let width = f64::from(g.grasp.candidate.width);
@@ -612,16 +618,8 @@ mod tests {
         let half = Vector3::new(0.06, 0.02, 0.007);
         let (out, gripper) = plan_one(resting_box(&half), 0.3);
         check_common(&out, &gripper);
-        for g in &out.grasps {
-            let width = f64::from(g.grasp.candidate.width);
-            let extent = box_extent(&half, &closing(g).normalize());
-            assert!(width < extent + OVER, "width {width}, extent {extent}");
-        }
-        let across = out
-            .grasps
-            .iter()
-            .filter(|g| angle_deg(&closing(g), &Vector3::y()) < 12.0)
-            .collect::<Vec<_>>();
+        check_within_box(&out, &half);
+        let across = closing_along(&out, &Vector3::y());
         assert!(!across.is_empty(), "no grasp across the width");
         for g in across {
             let width = f64::from(g.grasp.candidate.width);

@@ -62,16 +62,16 @@ pub async fn serve_on(
 ) -> anyhow::Result<()> {
     config.validate()?;
     // Held until the server stops: the kernel ends the request when the device closes.
-    let _cpu_latency = if config.low_latency {
-        let request = CpuLatencyRequest::hold_zero()?;
+    let latency_request = config
+        .low_latency
+        .then(CpuLatencyRequest::hold_zero)
+        .transpose()?;
+    if latency_request.is_some() {
         tracing::info!(
             device = cpu_latency::DEVICE,
             "low latency: CPU latency limit held at 0 µs, idle cores poll"
         );
-        Some(request)
-    } else {
-        None
-    };
+    }
     let device = learned::resolve_device(config.device)?;
     learned::set_cpu_threads(config.torch_threads);
     let models = ModelRegistry::load_dir(&config.models_dir, device)?;

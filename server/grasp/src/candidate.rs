@@ -10,7 +10,7 @@ use parry3d::query::PointQuery;
 use parry3d::shape::{Cuboid, HalfSpace};
 
 use crate::gripper::Gripper;
-use crate::scene::GraspScene;
+use crate::scene::{GraspScene, Plane};
 
 /// How a candidate was generated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -130,6 +130,21 @@ pub fn gather(
     }
 }
 
+/// The table as a solid whose top lies `clearance` above the fitted plane: the plane is
+/// n·p + d = 0, so that top is n·p = clearance − d, through the point n·(clearance − d).
+fn table_solid(plane: &Plane, clearance: f32) -> (HalfSpace, Pose) {
+    (
+        HalfSpace::new(vec3(&plane.normal)),
+        Pose::from_translation(vec3(&(plane.normal * (clearance - plane.d)))),
+    )
+}
+
+/// A hand's axes as parry's rotation.
+fn parry_rotation(rotation: &Rotation3<f32>) -> Rot3 {
+    let q = UnitQuaternion::from_rotation_matrix(rotation);
+    Rot3::from_xyzw(q.i, q.j, q.k, q.w)
+}
+
 /// Whether the table blocks the hand at every depth whatever the finger shift: the part of the
 /// palm that every shifted placement covers meets the table (less its clearance) at each tip.
 /// A cheap test that spares gathering points for placements that cannot succeed.
@@ -140,13 +155,11 @@ pub fn table_blocks(
     rotation: &Rotation3<f32>,
     tips: &[f32; 3],
 ) -> bool {
-    let Some(plane) = scene.table else {
+    let Some(plane) = &scene.table else {
         return false;
     };
-    let half_space = HalfSpace::new(vec3(&plane.normal));
-    let table_pose = Pose::from_translation(vec3(&(-plane.normal * plane.d)));
-    let q = UnitQuaternion::from_rotation_matrix(rotation);
-    let hand_rotation = Rot3::from_xyzw(q.i, q.j, q.k, q.w);
+    let (half_space, table_pose) = table_solid(plane, 0.0);
+    let hand_rotation = parry_rotation(rotation);
     let common = (gripper.palm_length - gripper.max_width) / 2.0;
     if common <= 0.0 {
         return false;
@@ -174,16 +187,11 @@ pub fn place(
 ) -> Result<Candidate, Rejection> {
     let opening = gripper.max_width;
     let mut why = Rejection::Empty;
-    // The table as a solid whose top lies `table_clearance` above the fitted plane
-    // (n·p + d = 0, so that top is the plane n·p = c − d, through the point n·(c − d)).
-    let table = scene.table.map(|plane| {
-        (
-            HalfSpace::new(vec3(&plane.normal)),
-            Pose::from_translation(vec3(&(plane.normal * (params.table_clearance - plane.d)))),
-        )
-    });
-    let q = UnitQuaternion::from_rotation_matrix(rotation);
-    let hand_rotation = Rot3::from_xyzw(q.i, q.j, q.k, q.w);
+    let table = scene
+        .table
+        .as_ref()
+        .map(|plane| table_solid(plane, params.table_clearance));
+    let hand_rotation = parry_rotation(rotation);
     for &tip in &params.tips {
         let boxes = gripper.boxes(tip, opening, 0.0);
         let (closing_centre, closing_half) = boxes.closing;
@@ -295,7 +303,6 @@ pub fn place(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::scene::Plane;
 
     /// A 4 cm cube of points (2 mm grid) standing on the table at the origin.
     pub(crate) fn cube_scene() -> GraspScene {
@@ -352,30 +359,30 @@ pub(crate) mod tests {
         }
     }
 
-    #[test]
-    fn top_down_grasp_of_a_cube_is_found_and_centred() {
-        let scene = cube_scene();
+    /// Gathers the scene points for a top-down Franka Hand at `origin` and places it.
+    fn place_top_down(
+        scene: &GraspScene,
+        origin: &Point3<f32>,
+        params: &PlacementParams,
+    ) -> Result<Candidate, Rejection> {
         let g = Gripper::franka_hand();
-        let origin = Point3::new(0.005, 0.0, 0.04);
         let mut scratch = Scratch::default();
-        gather(
-            &scene,
+        gather(scene, &g, origin, &top_down(), &params.tips, &mut scratch);
+        place(
+            scene,
             &g,
-            &origin,
+            origin,
             &top_down(),
-            &params().tips,
-            &mut scratch,
-        );
-        let c = place(
-            &scene,
-            &g,
-            &origin,
-            &top_down(),
-            &params(),
+            params,
             Source::NormalAligned,
             &scratch,
         )
-        .unwrap();
+    }
+
+    #[test]
+    fn top_down_grasp_of_a_cube_is_found_and_centred() {
+        let scene = cube_scene();
+        let c = place_top_down(&scene, &Point3::new(0.005, 0.0, 0.04), &params()).unwrap();
         assert!((c.width - 0.04).abs() < 1e-5, "{}", c.width);
         // Centred on the cube along x (the closing axis), below the top face.
         let t = c.world_from_grasp.translation.vector;
@@ -389,27 +396,9 @@ pub(crate) mod tests {
     #[test]
     fn a_hand_beside_the_cube_is_empty_and_one_in_the_table_collides() {
         let scene = cube_scene();
-        let g = Gripper::franka_hand();
-        let mut scratch = Scratch::default();
         let beside = Point3::new(0.2, 0.0, 0.04);
-        gather(
-            &scene,
-            &g,
-            &beside,
-            &top_down(),
-            &params().tips,
-            &mut scratch,
-        );
         assert_eq!(
-            place(
-                &scene,
-                &g,
-                &beside,
-                &top_down(),
-                &params(),
-                Source::NormalAligned,
-                &scratch
-            ),
+            place_top_down(&scene, &beside, &params()),
             Err(Rejection::Empty)
         );
         // Reaching 5 cm below the top face puts the fingertips under the table.
@@ -417,18 +406,8 @@ pub(crate) mod tests {
             tips: [0.06, 0.055, 0.05],
             ..params()
         };
-        let origin = Point3::new(0.0, 0.0, 0.04);
-        gather(&scene, &g, &origin, &top_down(), &deep.tips, &mut scratch);
         assert_eq!(
-            place(
-                &scene,
-                &g,
-                &origin,
-                &top_down(),
-                &deep,
-                Source::NormalAligned,
-                &scratch
-            ),
+            place_top_down(&scene, &Point3::new(0.0, 0.0, 0.04), &deep),
             Err(Rejection::Collided)
         );
     }
@@ -438,24 +417,13 @@ pub(crate) mod tests {
         // The cube's top is at 4 cm; a fingertip 3.7 cm below it stops 3 mm above the table
         // (clear of the 2 mm clearance), one 3.9 cm below it stops 1 mm above (too close).
         let scene = cube_scene();
-        let g = Gripper::franka_hand();
         let origin = Point3::new(0.0, 0.0, 0.04);
-        let mut scratch = Scratch::default();
         for (tip, clear) in [(0.037, true), (0.039, false)] {
             let at = PlacementParams {
                 tips: [tip; 3],
                 ..params()
             };
-            gather(&scene, &g, &origin, &top_down(), &at.tips, &mut scratch);
-            let placed = place(
-                &scene,
-                &g,
-                &origin,
-                &top_down(),
-                &at,
-                Source::NormalAligned,
-                &scratch,
-            );
+            let placed = place_top_down(&scene, &origin, &at);
             if clear {
                 assert!(placed.is_ok(), "tip {tip}: {placed:?}");
             } else {

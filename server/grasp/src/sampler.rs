@@ -1,9 +1,9 @@
 //! Candidate generation: surface points drawn by seed; from each, normal-aligned hand frames
 //! (approach against the normal, several rotations about it, as GPD searches), frames closing
-//! along an upright face's normal from above (thin walls and plates whose far face is unseen) and
-//! antipodal frames (closing along the line to an opposite surface point inside the friction
-//! cone, several approaches about that line). Every frame goes through the hand-placement check; work is split
-//! over threads and the result does not depend on how.
+//! along an upright face's normal from above (thin walls and plates whose far face is unseen)
+//! and antipodal frames (closing along the line to an opposite surface point inside the
+//! friction cone, several approaches about that line). Every frame goes through the
+//! hand-placement check; work is split over threads and the result does not depend on how.
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};

@@ -1,6 +1,6 @@
 //! Synthetic depth frames for tests and benchmarks: a pinhole camera over a table (the world
-//! plane z = 0) with boxes, standing and lying cylinders and spheres on it, ray cast per pixel, with the D435-like
-//! noise σ(z) = 0.001·z² m and 1 mm quantisation.
+//! plane z = 0) with boxes, standing and lying cylinders and spheres on it, ray cast per pixel,
+//! with the D435-like noise σ(z) = 0.001·z² m and 1 mm quantisation.
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
