@@ -20,7 +20,7 @@ use std::f64::consts::{FRAC_PI_2, PI, TAU};
 use std::time::{Duration, Instant};
 
 use graspd_kinematics::{
-    Chain, IkMode, IkRequest, JointVector, Tolerance, load_builtin_robots, pose_error,
+    Chain, IkMode, IkRequest, IkSolution, JointVector, Tolerance, load_builtin_robots, pose_error,
 };
 use nalgebra::Isometry3;
 use rand::{Rng, SeedableRng};
@@ -100,6 +100,84 @@ fn same_modulo_2pi(a: &[f64], b: &[f64]) -> bool {
     })
 }
 
+/// The analytic rows' extra statistics over their targets.
+#[derive(Default)]
+struct AnalyticStats {
+    /// How many targets got each number of solutions (index = count).
+    counts: [usize; 9],
+    /// Worst FK residual of any returned solution.
+    worst: f64,
+    /// Targets whose generating configuration is among the solutions.
+    generating: usize,
+    /// Targets whose generating configuration is not singular.
+    non_singular: usize,
+    /// Non-singular targets whose generating configuration is among the solutions.
+    generating_ns: usize,
+}
+
+impl AnalyticStats {
+    /// Takes in the `solutions` for `target`, the FK of `q`; with `IK_DEBUG` set, prints the
+    /// targets that lost their generating configuration.
+    fn record(
+        &mut self,
+        chain: &Chain,
+        q: &JointVector,
+        target: &Isometry3<f64>,
+        solutions: &[IkSolution],
+    ) {
+        if let Some(c) = self.counts.get_mut(solutions.len()) {
+            *c += 1;
+        }
+        for s in solutions {
+            self.worst = self.worst.max(residual(chain, s.joints.as_slice(), target));
+        }
+        let found = solutions
+            .iter()
+            .any(|s| same_modulo_2pi(s.joints.as_slice(), q.as_slice()));
+        self.generating += usize::from(found);
+        let singular = chain.jacobian(q).svd(false, false).singular_values.min() < SINGULAR_SIGMA;
+        if !singular {
+            self.non_singular += 1;
+            self.generating_ns += usize::from(found);
+        }
+        if std::env::var("IK_DEBUG").is_ok() && (solutions.is_empty() || (!singular && !found)) {
+            let sv = chain.jacobian(q).svd(false, false).singular_values.min();
+            println!(
+                "debug: q {:?} min σ {sv:e} solutions {}: {:?}",
+                q.as_slice(),
+                solutions.len(),
+                solutions
+                    .iter()
+                    .map(|s| (s.joints.as_slice().to_vec(), s.position_error_m))
+                    .collect::<Vec<_>>()
+            );
+        }
+    }
+
+    /// Prints the statistics of `robot` over `targets` targets: a human line, then a JSON line.
+    fn report(&self, robot: &str, targets: usize) {
+        let Self {
+            counts,
+            worst,
+            generating,
+            non_singular,
+            generating_ns,
+        } = *self;
+        println!(
+            "{robot} analytic: worst FK residual of any returned solution {worst:.2e}; solution counts {counts:?} (index = count); generating configuration among solutions {:.4} (non-singular targets: {:.4} of {non_singular})",
+            generating as f64 / targets as f64,
+            generating_ns as f64 / non_singular.max(1) as f64,
+        );
+        println!(
+            "{{\"protocol\":\"ik\",\"robot\":\"{robot}\",\"solver\":\"graspd-analytic\",\"extra\":\"analytic\",\"worst_residual\":{worst:e},\"solution_counts\":{counts:?},\"generating_rate\":{:.5},\"generating_rate_nonsingular\":{:.5}}}",
+            generating as f64 / targets as f64,
+            generating_ns as f64 / non_singular.max(1) as f64
+        );
+    }
+}
+
+/// Our solver in `mode` on every target, seeded from mid-limits or (`seed == "random"`) a random
+/// configuration; the analytic rows also report [`AnalyticStats`].
 fn run_ours(
     chain: &Chain,
     robot: &'static str,
@@ -119,9 +197,7 @@ fn run_ours(
         times_us: vec![],
         best: vec![],
     };
-    let mut counts = [0usize; 9];
-    let (mut worst, mut generating, mut non_singular, mut generating_ns) =
-        (0.0f64, 0usize, 0usize, 0usize);
+    let mut stats = AnalyticStats::default();
     for q in qs {
         let target = chain.fk(q);
         let start_seed = if seed == "random" {
@@ -149,56 +225,19 @@ fn run_ours(
             .fold(f64::INFINITY, f64::min);
         row.best.push(best);
         if mode == IkMode::Analytic {
-            if let Some(c) = counts.get_mut(solutions.len()) {
-                *c += 1;
-            }
-            for s in &solutions {
-                worst = worst.max(residual(chain, s.joints.as_slice(), &target));
-            }
-            let found = solutions
-                .iter()
-                .any(|s| same_modulo_2pi(s.joints.as_slice(), q.as_slice()));
-            generating += usize::from(found);
-            let singular =
-                chain.jacobian(q).svd(false, false).singular_values.min() < SINGULAR_SIGMA;
-            if !singular {
-                non_singular += 1;
-                generating_ns += usize::from(found);
-            }
-            if std::env::var("IK_DEBUG").is_ok() && (solutions.is_empty() || (!singular && !found))
-            {
-                let sv = chain.jacobian(q).svd(false, false).singular_values.min();
-                println!(
-                    "debug: q {:?} min σ {sv:e} solutions {}: {:?}",
-                    q.as_slice(),
-                    solutions.len(),
-                    solutions
-                        .iter()
-                        .map(|s| (s.joints.as_slice().to_vec(), s.position_error_m))
-                        .collect::<Vec<_>>()
-                );
-            }
+            stats.record(chain, q, &target, &solutions);
         }
     }
     if mode == IkMode::Analytic {
-        println!(
-            "{robot} analytic: worst FK residual of any returned solution {worst:.2e}; solution counts {counts:?} (index = count); generating configuration among solutions {:.4} (non-singular targets: {:.4} of {non_singular})",
-            generating as f64 / qs.len() as f64,
-            generating_ns as f64 / non_singular.max(1) as f64,
-        );
-        println!(
-            "{{\"protocol\":\"ik\",\"robot\":\"{robot}\",\"solver\":\"graspd-analytic\",\"extra\":\"analytic\",\"worst_residual\":{worst:e},\"solution_counts\":{counts:?},\"generating_rate\":{:.5},\"generating_rate_nonsingular\":{:.5}}}",
-            generating as f64 / qs.len() as f64,
-            generating_ns as f64 / non_singular.max(1) as f64
-        );
+        stats.report(robot, qs.len());
     }
     row
 }
 
-/// ik-geo's three-parallel-two-intersecting solver, fed the chain's zero-pose axes.
-fn run_ik_geo(chain: &Chain, robot: &'static str, qs: &[JointVector]) -> Row {
+/// ik-geo's three-parallel-two-intersecting solver for the chain's zero-pose axes, and the TCP
+/// pose at zero (ik-geo's end-effector rotation is relative to it).
+fn ik_geo_robot(chain: &Chain) -> (ik_geo::robot::Robot, Isometry3<f64>) {
     use ik_geo::nalgebra as na;
-    use ik_geo::robot::IKSolver;
     let zeros = chain.joint_vector(vec![0.0; 6]).expect("6 joints");
     // Axes and points at q = 0 from the Jacobian at zero: ω column = axis; a point from FK.
     let tcp0 = chain.fk(&zeros);
@@ -232,7 +271,17 @@ fn run_ik_geo(chain: &Chain, robot: &'static str, qs: &[JointVector]) -> Row {
     let mut kin = ik_geo::inverse_kinematics::auxiliary::Kinematics::<6, 7>::new();
     kin.h = h;
     kin.p = p;
-    let solver = ik_geo::robot::Robot::three_parallel_two_intersecting(kin);
+    (
+        ik_geo::robot::Robot::three_parallel_two_intersecting(kin),
+        tcp0,
+    )
+}
+
+/// ik-geo's three-parallel-two-intersecting solver, fed the chain's zero-pose axes.
+fn run_ik_geo(chain: &Chain, robot: &'static str, qs: &[JointVector]) -> Row {
+    use ik_geo::nalgebra as na;
+    use ik_geo::robot::IKSolver;
+    let (solver, tcp0) = ik_geo_robot(chain);
     let r0 = tcp0.rotation.to_rotation_matrix();
     let mut row = Row {
         robot,
@@ -363,16 +412,65 @@ fn dump_hand_targets(chain: &Chain, targets: &[JointVector], path: &str) {
     }
 }
 
-fn main() {
+/// The target count: `--targets N`, else `IK_TARGETS`, else 10,000.
+fn target_count() -> usize {
     let args: Vec<String> = std::env::args().collect();
-    let count = args
-        .iter()
+    args.iter()
         .position(|a| a == "--targets")
         .and_then(|i| args.get(i + 1))
         .cloned()
         .or_else(|| std::env::var("IK_TARGETS").ok())
         .and_then(|v| v.parse().ok())
-        .unwrap_or(10_000usize);
+        .unwrap_or(10_000usize)
+}
+
+/// Prints the rows as a human table.
+fn print_table(rows: &[Row]) {
+    println!(
+        "\n{:<6} {:<17} {:<7} {:>8} {:>9} {:>9} {:>9} {:>10} {:>9}",
+        "robot",
+        "solver",
+        "seed",
+        "targets",
+        "ok@1e-6",
+        "ok@1e-3",
+        "mean_us",
+        "median_us",
+        "p99_us"
+    );
+    for r in rows {
+        let (ok6, ok3, mean, median, p99) = r.stats();
+        println!(
+            "{:<6} {:<17} {:<7} {:>8} {:>9.5} {:>9.5} {:>9.2} {:>10.2} {:>9.2}",
+            r.robot,
+            r.solver,
+            r.seed,
+            r.times_us.len(),
+            ok6,
+            ok3,
+            mean,
+            median,
+            p99
+        );
+    }
+}
+
+/// Prints one JSON line per row.
+fn print_json(rows: &[Row]) {
+    for r in rows {
+        let (ok6, ok3, mean, median, p99) = r.stats();
+        println!(
+            "{{\"protocol\":\"ik\",\"robot\":\"{}\",\"solver\":\"{}\",\"seed\":\"{}\",\"targets\":{},\"tol\":1e-6,\"success\":{ok6:.5},\"success_1e-3\":{ok3:.5},\"mean_us\":{mean:.3},\"median_us\":{median:.3},\"p99_us\":{p99:.3}}}",
+            r.robot,
+            r.solver,
+            r.seed,
+            r.times_us.len()
+        );
+    }
+}
+
+fn main() {
+    let count = target_count();
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots");
     let robots = load_builtin_robots(dir).expect("built-in robots");
     let find = |name: &str| {
@@ -429,41 +527,6 @@ fn main() {
             seed,
         ));
     }
-    println!(
-        "\n{:<6} {:<17} {:<7} {:>8} {:>9} {:>9} {:>9} {:>10} {:>9}",
-        "robot",
-        "solver",
-        "seed",
-        "targets",
-        "ok@1e-6",
-        "ok@1e-3",
-        "mean_us",
-        "median_us",
-        "p99_us"
-    );
-    for r in &rows {
-        let (ok6, ok3, mean, median, p99) = r.stats();
-        println!(
-            "{:<6} {:<17} {:<7} {:>8} {:>9.5} {:>9.5} {:>9.2} {:>10.2} {:>9.2}",
-            r.robot,
-            r.solver,
-            r.seed,
-            r.times_us.len(),
-            ok6,
-            ok3,
-            mean,
-            median,
-            p99
-        );
-    }
-    for r in &rows {
-        let (ok6, ok3, mean, median, p99) = r.stats();
-        println!(
-            "{{\"protocol\":\"ik\",\"robot\":\"{}\",\"solver\":\"{}\",\"seed\":\"{}\",\"targets\":{},\"tol\":1e-6,\"success\":{ok6:.5},\"success_1e-3\":{ok3:.5},\"mean_us\":{mean:.3},\"median_us\":{median:.3},\"p99_us\":{p99:.3}}}",
-            r.robot,
-            r.solver,
-            r.seed,
-            r.times_us.len()
-        );
-    }
+    print_table(&rows);
+    print_json(&rows);
 }

@@ -1,12 +1,15 @@
 //! The serial-chain model: joints between a base and a tip link, the TCP offset, checked joint
 //! vectors, forward kinematics of the TCP and of every link, and the geometric Jacobian.
+//!
+//! Each chain caches whether it has the UR-family geometry ([`crate::ur_geometry`], a module
+//! below this one); the inverse-kinematics modules build on the chain, never the other way.
 
 use nalgebra::{Isometry3, Matrix6xX, Translation3, Unit, UnitQuaternion, Vector3};
 use rand::Rng;
 use smallvec::SmallVec;
 
 use crate::error::{JointError, ModelError};
-use crate::ik::analytic::UrGeometry;
+use crate::ur_geometry::UrGeometry;
 
 /// How a joint moves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -191,6 +194,8 @@ pub struct Chain {
 }
 
 impl Chain {
+    /// A chain from its parts (built by the URDF and DH readers), with every limit and fixed
+    /// transform checked and its UR-family geometry, if any, detected.
     pub(crate) fn new(
         base_link: String,
         tip_link: String,
@@ -230,7 +235,7 @@ impl Chain {
             tip_from_tcp: Isometry3::identity(),
             ur: None,
         };
-        chain.ur = UrGeometry::detect(&chain);
+        chain.ur = chain.detect_ur_geometry();
         Ok(chain)
     }
 
@@ -247,7 +252,7 @@ impl Chain {
     pub fn with_tip_from_tcp(mut self, tip_from_tcp: Isometry3<f64>) -> Result<Self, ModelError> {
         check_isometry(&tip_from_tcp, "tip_from_tcp")?;
         self.tip_from_tcp = tip_from_tcp;
-        self.ur = UrGeometry::detect(&self);
+        self.ur = self.detect_ur_geometry();
         Ok(self)
     }
 
@@ -289,6 +294,16 @@ impl Chain {
     /// The TCP offset in the tip frame.
     pub fn tip_from_tcp(&self) -> &Isometry3<f64> {
         &self.tip_from_tcp
+    }
+
+    /// The UR-family geometry of the chain as it is now (joints and TCP offset): six rotational
+    /// joints whose axes at q = 0 have the UR pattern and whose DH model matches the FK.
+    fn detect_ur_geometry(&self) -> Option<UrGeometry> {
+        if self.dof() != 6 || !self.joints.iter().all(|j| j.kind.is_rotational()) {
+            return None;
+        }
+        let axes = <[_; 6]>::try_from(self.axes_at_zero()).ok()?;
+        UrGeometry::from_axes(&axes, |q| self.fk_values(q))
     }
 
     /// Whether the chain has the UR-family geometry the analytic solver needs.
@@ -488,7 +503,7 @@ impl Chain {
     }
 
     /// For each joint at `q = 0`: its axis and a point on it, in the base frame.
-    pub(crate) fn axes_at_zero(&self) -> Vec<(Vector3<f64>, Vector3<f64>)> {
+    fn axes_at_zero(&self) -> Vec<(Vector3<f64>, Vector3<f64>)> {
         let zeros = vec![0.0; self.dof()];
         self.joint_frames(&zeros)
             .iter()
@@ -503,6 +518,7 @@ impl Chain {
     }
 }
 
+/// Checks that every value of `iso` is finite; `field` names it in the error.
 fn check_isometry(iso: &Isometry3<f64>, field: &str) -> Result<(), ModelError> {
     let values = iso
         .translation

@@ -3,6 +3,14 @@
 //!
 //! Units are metres and radians; poses are `base_from_*` isometries.
 //!
+//! Modules, lowest layer first (each uses only those before it):
+//! - [`error`]: model and joint-input errors;
+//! - [`ur_geometry`]: the UR-family geometry, recognised from joint axes and FK;
+//! - [`chain`]: the serial-chain model, FK and Jacobian (caching its UR geometry, if any);
+//! - [`dh`], [`urdf`], [`builtin`]: building chains from DH tables, URDF, the shipped robots;
+//! - [`ik`]: inverse kinematics on a chain (shared types, [`solve`]; the [`ik::analytic`] and
+//!   [`ik::numeric`] solvers).
+//!
 //! ```
 //! use graspd_kinematics::{solve, Chain, DhTable, IkRequest};
 //! let chain = Chain::from_dh(&DhTable::ur5e())?;
@@ -20,6 +28,7 @@ pub mod chain;
 pub mod dh;
 pub mod error;
 pub mod ik;
+pub mod ur_geometry;
 pub mod urdf;
 
 pub use builtin::{BuiltinRobot, load_builtin_robots};

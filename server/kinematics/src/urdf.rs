@@ -98,149 +98,215 @@ impl Chain {
         base_link: &str,
         tip_link: &str,
     ) -> Result<Self, ModelError> {
-        let link_names: HashSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
-        for (field, link) in [("base_link", base_link), ("tip_link", tip_link)] {
-            if !link_names.contains(link) {
-                return Err(ModelError::MissingLink {
-                    field,
-                    link: link.to_owned(),
-                });
-            }
-        }
-        let mut parent_joint: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
-        for joint in &robot.joints {
-            parent_joint
-                .entry(joint.child.link.as_str())
-                .or_default()
-                .push(joint);
-        }
-        // A URDF is a tree: following parents from any link must end at a root. (The walk from
-        // the tip below stops at the base, so a cycle above the base would go unseen.)
-        for start in &robot.links {
-            let mut link = start.name.as_str();
-            for _ in 0..=robot.links.len() {
-                match parent_joint.get(link).and_then(|joints| joints.first()) {
-                    Some(joint) => link = joint.parent.link.as_str(),
-                    None => break,
-                }
-            }
-            if parent_joint.contains_key(link) {
-                return Err(ModelError::Loop {
-                    link: start.name.clone(),
-                });
-            }
-        }
-        // Walk up from the tip to the base.
-        let mut path: Vec<&urdf_rs::Joint> = Vec::new();
-        let mut visited: HashSet<&str> = HashSet::new();
-        let mut link = tip_link;
-        while link != base_link {
-            if !visited.insert(link) {
-                return Err(ModelError::Loop {
-                    link: link.to_owned(),
-                });
-            }
-            let joint = match parent_joint.get(link).map(Vec::as_slice) {
-                None | Some([]) => {
-                    return Err(ModelError::NoPath {
-                        base: base_link.to_owned(),
-                        tip: tip_link.to_owned(),
-                    });
-                }
-                Some([joint]) => *joint,
-                Some(several) => {
-                    return Err(ModelError::MultipleParents {
-                        link: link.to_owned(),
-                        joints: several.iter().map(|j| j.name.clone()).collect(),
-                    });
-                }
-            };
-            path.push(joint);
-            link = joint.parent.link.as_str();
-        }
-        path.reverse();
-
-        let mut joints = Vec::new();
-        let mut links = vec![LinkFrame {
-            name: base_link.to_owned(),
-            after_joint: None,
-            joint_from_link: Isometry3::identity(),
-        }];
-        // Fixed transform accumulated since the last movable joint's moving frame.
-        let mut pending = Isometry3::identity();
-        for joint in path {
-            let origin = pose_to_isometry(&joint.origin, &joint.name)?;
-            let kind = match joint.joint_type {
-                urdf_rs::JointType::Revolute => Some(JointKind::Revolute),
-                urdf_rs::JointType::Continuous => Some(JointKind::Continuous),
-                urdf_rs::JointType::Prismatic => Some(JointKind::Prismatic),
-                urdf_rs::JointType::Fixed => None,
-                ref other => {
-                    return Err(ModelError::UnsupportedJoint {
-                        joint: joint.name.clone(),
-                        kind: format!("{other:?}").to_lowercase(),
-                    });
-                }
-            };
-            match kind {
-                None => {
-                    pending *= origin;
-                    links.push(LinkFrame {
-                        name: joint.child.link.clone(),
-                        after_joint: joints.len().checked_sub(1),
-                        joint_from_link: pending,
-                    });
-                }
-                Some(kind) => {
-                    if let Some(mimic) = &joint.mimic {
-                        return Err(ModelError::MimicJoint {
-                            joint: joint.name.clone(),
-                            mimics: mimic.joint.clone(),
-                        });
-                    }
-                    let [x, y, z] = joint.axis.xyz.0;
-                    let axis = Vector3::new(x, y, z);
-                    let axis = if axis.iter().all(|v| v.is_finite()) && axis.norm() > 1e-12 {
-                        Unit::new_normalize(axis)
-                    } else {
-                        return Err(ModelError::BadAxis {
-                            joint: joint.name.clone(),
-                            axis: [x, y, z],
-                        });
-                    };
-                    let limits = match kind {
-                        JointKind::Continuous => JointLimits::UNBOUNDED,
-                        _ => JointLimits {
-                            lower: joint.limit.lower,
-                            upper: joint.limit.upper,
-                        },
-                    };
-                    joints.push(Joint {
-                        name: joint.name.clone(),
-                        kind,
-                        parent_from_joint: pending * origin,
-                        axis,
-                        limits,
-                    });
-                    pending = Isometry3::identity();
-                    links.push(LinkFrame {
-                        name: joint.child.link.clone(),
-                        after_joint: joints.len().checked_sub(1),
-                        joint_from_link: Isometry3::identity(),
-                    });
-                }
-            }
-        }
+        check_links_exist(robot, base_link, tip_link)?;
+        let parents = parent_joints(robot);
+        check_no_loops(robot, &parents)?;
+        let path = path_to_tip(&parents, base_link, tip_link)?;
+        let folded = fold_path(&path, base_link)?;
         Chain::new(
             base_link.to_owned(),
             tip_link.to_owned(),
-            joints,
-            links,
-            pending,
+            folded.joints,
+            folded.links,
+            folded.last_from_tip,
         )
     }
 }
 
+/// Per link, the joints that have it as their child (one in a valid tree, none at a root).
+type ParentJoints<'r> = HashMap<&'r str, Vec<&'r urdf_rs::Joint>>;
+
+/// Checks that the base and tip links exist in the model.
+fn check_links_exist(
+    robot: &urdf_rs::Robot,
+    base_link: &str,
+    tip_link: &str,
+) -> Result<(), ModelError> {
+    let link_names: HashSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
+    for (field, link) in [("base_link", base_link), ("tip_link", tip_link)] {
+        if !link_names.contains(link) {
+            return Err(ModelError::MissingLink {
+                field,
+                link: link.to_owned(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The joints above each link, in the model's order.
+fn parent_joints(robot: &urdf_rs::Robot) -> ParentJoints<'_> {
+    let mut parents: ParentJoints<'_> = HashMap::new();
+    for joint in &robot.joints {
+        parents
+            .entry(joint.child.link.as_str())
+            .or_default()
+            .push(joint);
+    }
+    parents
+}
+
+/// A URDF is a tree: following parents from any link must end at a root. (The walk from the tip
+/// in [`path_to_tip`] stops at the base, so a cycle above the base would go unseen there.)
+fn check_no_loops(robot: &urdf_rs::Robot, parents: &ParentJoints<'_>) -> Result<(), ModelError> {
+    for start in &robot.links {
+        let mut link = start.name.as_str();
+        for _ in 0..=robot.links.len() {
+            match parents.get(link).and_then(|joints| joints.first()) {
+                Some(joint) => link = joint.parent.link.as_str(),
+                None => break,
+            }
+        }
+        if parents.contains_key(link) {
+            return Err(ModelError::Loop {
+                link: start.name.clone(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The joints from the base link down to the tip link, walking up from the tip.
+fn path_to_tip<'r>(
+    parents: &ParentJoints<'r>,
+    base_link: &str,
+    tip_link: &str,
+) -> Result<Vec<&'r urdf_rs::Joint>, ModelError> {
+    let mut path: Vec<&urdf_rs::Joint> = Vec::new();
+    let mut visited: HashSet<&str> = HashSet::new();
+    let mut link = tip_link;
+    while link != base_link {
+        if !visited.insert(link) {
+            return Err(ModelError::Loop {
+                link: link.to_owned(),
+            });
+        }
+        let joint = match parents.get(link).map(Vec::as_slice) {
+            None | Some([]) => {
+                return Err(ModelError::NoPath {
+                    base: base_link.to_owned(),
+                    tip: tip_link.to_owned(),
+                });
+            }
+            Some([joint]) => *joint,
+            Some(several) => {
+                return Err(ModelError::MultipleParents {
+                    link: link.to_owned(),
+                    joints: several.iter().map(|j| j.name.clone()).collect(),
+                });
+            }
+        };
+        path.push(joint);
+        link = joint.parent.link.as_str();
+    }
+    path.reverse();
+    Ok(path)
+}
+
+/// A base-to-tip path of URDF joints as the chain sees it.
+struct FoldedPath {
+    /// The movable joints, fixed joints before each folded into its transform.
+    joints: Vec<Joint>,
+    /// Every link on the path, base first.
+    links: Vec<LinkFrame>,
+    /// The fixed transform from the last movable joint's frame to the tip.
+    last_from_tip: Isometry3<f64>,
+}
+
+/// Folds `path` (base to tip) into movable joints and link frames: fixed joints fold into the
+/// next movable joint's transform, or after the last one into the tip's.
+fn fold_path(path: &[&urdf_rs::Joint], base_link: &str) -> Result<FoldedPath, ModelError> {
+    let mut joints = Vec::new();
+    let mut links = vec![LinkFrame {
+        name: base_link.to_owned(),
+        after_joint: None,
+        joint_from_link: Isometry3::identity(),
+    }];
+    // Fixed transform accumulated since the last movable joint's moving frame.
+    let mut pending = Isometry3::identity();
+    for joint in path {
+        let origin = pose_to_isometry(&joint.origin, &joint.name)?;
+        match movable_kind(joint)? {
+            None => {
+                pending *= origin;
+                links.push(LinkFrame {
+                    name: joint.child.link.clone(),
+                    after_joint: joints.len().checked_sub(1),
+                    joint_from_link: pending,
+                });
+            }
+            Some(kind) => {
+                joints.push(movable_joint(joint, kind, pending * origin)?);
+                pending = Isometry3::identity();
+                links.push(LinkFrame {
+                    name: joint.child.link.clone(),
+                    after_joint: joints.len().checked_sub(1),
+                    joint_from_link: Isometry3::identity(),
+                });
+            }
+        }
+    }
+    Ok(FoldedPath {
+        joints,
+        links,
+        last_from_tip: pending,
+    })
+}
+
+/// How a URDF joint moves; `None` for a fixed joint, an error for floating and planar joints.
+fn movable_kind(joint: &urdf_rs::Joint) -> Result<Option<JointKind>, ModelError> {
+    match joint.joint_type {
+        urdf_rs::JointType::Revolute => Ok(Some(JointKind::Revolute)),
+        urdf_rs::JointType::Continuous => Ok(Some(JointKind::Continuous)),
+        urdf_rs::JointType::Prismatic => Ok(Some(JointKind::Prismatic)),
+        urdf_rs::JointType::Fixed => Ok(None),
+        ref other => Err(ModelError::UnsupportedJoint {
+            joint: joint.name.clone(),
+            kind: format!("{other:?}").to_lowercase(),
+        }),
+    }
+}
+
+/// The chain joint for a movable URDF joint of `kind`, at `parent_from_joint` from the previous
+/// movable joint's frame; mimic joints and unusable axes are errors.
+fn movable_joint(
+    joint: &urdf_rs::Joint,
+    kind: JointKind,
+    parent_from_joint: Isometry3<f64>,
+) -> Result<Joint, ModelError> {
+    if let Some(mimic) = &joint.mimic {
+        return Err(ModelError::MimicJoint {
+            joint: joint.name.clone(),
+            mimics: mimic.joint.clone(),
+        });
+    }
+    let [x, y, z] = joint.axis.xyz.0;
+    let axis = Vector3::new(x, y, z);
+    let axis = if axis.iter().all(|v| v.is_finite()) && axis.norm() > 1e-12 {
+        Unit::new_normalize(axis)
+    } else {
+        return Err(ModelError::BadAxis {
+            joint: joint.name.clone(),
+            axis: [x, y, z],
+        });
+    };
+    let limits = match kind {
+        JointKind::Continuous => JointLimits::UNBOUNDED,
+        _ => JointLimits {
+            lower: joint.limit.lower,
+            upper: joint.limit.upper,
+        },
+    };
+    Ok(Joint {
+        name: joint.name.clone(),
+        kind,
+        parent_from_joint,
+        axis,
+        limits,
+    })
+}
+
+/// A URDF origin (xyz, roll-pitch-yaw) as an isometry; non-finite values are errors.
 fn pose_to_isometry(pose: &urdf_rs::Pose, joint: &str) -> Result<Isometry3<f64>, ModelError> {
     let [x, y, z] = pose.xyz.0;
     let [roll, pitch, yaw] = pose.rpy.0;

@@ -1,79 +1,366 @@
 //! Closed-form inverse kinematics of the UR family (three parallel middle axes, intersecting
-//! wrist axes): detection of that geometry on any [`Chain`] and extraction of its equivalent
-//! standard DH parameters, and the solver returning all (up to 8) verified solutions.
+//! wrist axes): [`AnalyticSolver`], which solves a [`UrGeometry`] (recognised on the chain, see
+//! [`crate::ur_geometry`]) in closed form and returns all (up to 8) verified solutions, wrapped
+//! into the joint limits and polished by Newton steps where they miss the tolerance.
 
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
+use std::time::Instant;
 
-use nalgebra::{Isometry3, Matrix3, Matrix6xX, Rotation3, Vector3, Vector6};
+use nalgebra::{Isometry3, Matrix3, Matrix6xX, Vector3, Vector6};
+use smallvec::SmallVec;
 
-use crate::chain::Chain;
+use crate::chain::{Chain, JointVector};
+use crate::ik::{
+    IkError, IkOutcome, IkRequest, IkSolution, InverseKinematicsSolver, SolutionSet, SolverKind,
+    Tolerance, Unreachable, UnreachableReason,
+};
+use crate::ur_geometry::Frame;
+pub use crate::ur_geometry::UrGeometry;
 
-/// A rigid transform as a rotation matrix and a translation: cheaper to compose than
-/// quaternions in the closed-form solver.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Frame {
-    r: Matrix3<f64>,
-    p: Vector3<f64>,
-}
-
-impl Frame {
-    fn from_isometry(iso: &Isometry3<f64>) -> Self {
-        Self {
-            r: *iso.rotation.to_rotation_matrix().matrix(),
-            p: iso.translation.vector,
-        }
-    }
-    #[inline(always)]
-    fn mul(&self, other: &Frame) -> Frame {
-        Frame {
-            r: self.r * other.r,
-            p: self.r * other.p + self.p,
-        }
-    }
-    #[inline]
-    fn inverse(&self) -> Frame {
-        let rt = self.r.transpose();
-        Frame {
-            r: rt,
-            p: -(rt * self.p),
-        }
-    }
-    /// Standard DH transform `Rz(θ)·Tz(d)·Tx(a)·Rx(α)` from cos/sin of θ and α.
-    #[inline]
-    fn dh(ct: f64, st: f64, d: f64, a: f64, ca: f64, sa: f64) -> Frame {
-        Frame {
-            r: Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca),
-            p: Vector3::new(a * ct, a * st, d),
-        }
-    }
-}
-
-/// The UR-family geometry of a chain, as standard DH parameters with
-/// `α = (π/2, 0, 0, π/2, −π/2, 0)` and `a1 = a4 = a5 = a6 = d2 = d3 = 0`, plus the fixed
-/// frames and joint sign/offset mapping `θ_i = sign_i · q_i + offset_i`.
+/// The closed-form UR-family solver (see the [module](self)).
+///
+/// ```
+/// use graspd_kinematics::{AnalyticSolver, Chain, DhTable, IkRequest, InverseKinematicsSolver};
+/// let chain = Chain::from_dh(&DhTable::ur5e())?;
+/// let q = chain.joint_vector(vec![0.4, -1.2, 2.1, -1.4, -1.5, 0.2])?;
+/// let outcome = AnalyticSolver::default().solve(&chain, &chain.fk(&q), &IkRequest::default())?;
+/// // Shoulder left/right × elbow up/down × wrist flip.
+/// assert_eq!(outcome.solutions.len(), 8);
+/// // Nearest the seed (mid-limits, here all zeros) first; every one reaches the pose.
+/// assert!(outcome.solutions.iter().all(|s| s.position_error_m < 1e-9));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
-pub struct UrGeometry {
-    /// Shoulder height d1.
-    pub d1: f64,
-    /// Upper-arm length a2.
-    pub a2: f64,
-    /// Forearm length a3.
-    pub a3: f64,
-    /// Wrist-1 offset d4.
-    pub d4: f64,
-    /// Wrist-2 offset d5.
-    pub d5: f64,
-    /// Wrist-3 offset d6.
-    pub d6: f64,
-    /// Per joint: +1 or −1, the direction of the DH z axis relative to the joint axis.
-    pub signs: [f64; 6],
-    /// Per joint: the DH θ at q = 0.
-    pub offsets: [f64; 6],
-    dh0_from_base: Frame,
-    dh6_from_tcp: Frame,
-    tcp_from_dh6: Frame,
-    /// Largest FK disagreement (m or rad) between this DH model and the chain at test poses.
-    pub model_error: f64,
+pub struct AnalyticSolver {
+    /// Newton steps allowed to polish a solution that misses the tolerance (near singularities).
+    pub polish_iterations: usize,
+    /// Two solutions closer than this (max joint difference, rad) count as one.
+    pub duplicate_tol: f64,
+}
+
+impl Default for AnalyticSolver {
+    fn default() -> Self {
+        Self {
+            polish_iterations: 4,
+            duplicate_tol: 1e-9,
+        }
+    }
+}
+
+impl InverseKinematicsSolver for AnalyticSolver {
+    fn solve(
+        &self,
+        chain: &Chain,
+        base_from_target: &Isometry3<f64>,
+        request: &IkRequest,
+    ) -> Result<IkOutcome, IkError> {
+        let start = Instant::now();
+        let Some(geometry) = chain.ur_geometry() else {
+            return Err(IkError::NotAnalytic { dof: chain.dof() });
+        };
+        let seed = request.checked_seed(chain)?;
+        let reference = reference_configuration(chain, seed);
+        let mut thetas: SmallVec<[Candidate; 8]> = SmallVec::new();
+        geometry.solve_theta(
+            base_from_target,
+            geometry.q6_to_theta6(reference[5]),
+            &mut thetas,
+        );
+        let residuals = Residuals::new(chain, geometry, base_from_target, &request.tolerance);
+        let mut verified = Verified::default();
+        self.verify(
+            &residuals,
+            &thetas,
+            &reference,
+            &request.tolerance,
+            &mut verified,
+        );
+        if verified.solutions.is_empty() {
+            return Err(verified.unreachable(thetas.is_empty(), start));
+        }
+        Ok(verified.outcome(&reference, request.solutions, start))
+    }
+}
+
+impl AnalyticSolver {
+    /// Turns each closed-form candidate into joint values within limits (nearest `reference`),
+    /// polishes those that miss the tolerance, and keeps the distinct ones that meet it, in
+    /// `verified`.
+    fn verify(
+        &self,
+        residuals: &Residuals<'_>,
+        thetas: &[Candidate],
+        reference: &[f64; 6],
+        tol: &Tolerance,
+        verified: &mut Verified,
+    ) {
+        let mut jacobian: Option<Matrix6xX<f64>> = None;
+        for candidate in thetas {
+            let mut q = residuals.geometry.theta_to_q(&candidate.theta);
+            if !wrap_into_limits(residuals.chain, &mut q, reference) {
+                continue;
+            }
+            verified.any_in_limits = true;
+            let (dp, dr) = residuals.of_candidate(candidate, &q);
+            let (dp, dr, polish) = self.polish(residuals, &mut q, (dp, dr), tol, &mut jacobian);
+            verified.iterations += polish;
+            verified.record(
+                residuals.chain,
+                q,
+                (dp, dr),
+                polish > 0,
+                tol,
+                self.duplicate_tol,
+            );
+        }
+    }
+
+    /// Newton steps on `q` while its residual `(dp, dr)` misses the tolerance, at most
+    /// [`AnalyticSolver::polish_iterations`]; returns the final residual and the steps taken.
+    /// `jacobian` is allocated on first use and kept for the next candidate.
+    fn polish(
+        &self,
+        residuals: &Residuals<'_>,
+        q: &mut [f64; 6],
+        (mut dp, mut dr): (f64, f64),
+        tol: &Tolerance,
+        jacobian: &mut Option<Matrix6xX<f64>>,
+    ) -> (f64, f64, usize) {
+        let mut polish = 0;
+        while (dp > tol.position_m || dr > tol.orientation_rad) && polish < self.polish_iterations {
+            let jac = jacobian.get_or_insert_with(|| Matrix6xX::zeros(6));
+            if !newton_step(residuals.chain, q, residuals.target, jac) {
+                break;
+            }
+            polish += 1;
+            (dp, dr) = residuals.of(q);
+        }
+        (dp, dr, polish)
+    }
+}
+
+/// The configuration solutions are wrapped toward and sorted by: the seed, else mid-limits.
+fn reference_configuration(chain: &Chain, seed: Option<&JointVector>) -> [f64; 6] {
+    let mut reference = [0.0; 6];
+    match seed {
+        Some(s) => reference
+            .iter_mut()
+            .zip(s.as_slice())
+            .for_each(|(r, v)| *r = *v),
+        None => reference
+            .iter_mut()
+            .zip(chain.joints())
+            .for_each(|(r, j)| *r = j.limits.mid()),
+    }
+    reference
+}
+
+/// Moves each value of `q` by 2π into its joint's limits, to the variant nearest `reference`;
+/// false (and `q` partly moved) when some joint has no variant within its limits.
+fn wrap_into_limits(chain: &Chain, q: &mut [f64; 6], reference: &[f64; 6]) -> bool {
+    for ((v, joint), r) in q.iter_mut().zip(chain.joints()).zip(reference) {
+        let Some(wrapped) = nearest_variant(*v, *r, joint.limits.lower, joint.limits.upper) else {
+            return false;
+        };
+        *v = wrapped;
+    }
+    true
+}
+
+/// How one solve measures the residual (m, rad) of a configuration against the target.
+struct Residuals<'a> {
+    chain: &'a Chain,
+    geometry: &'a UrGeometry,
+    target: &'a Isometry3<f64>,
+    /// Whether the closed-form FK stands in for the chain's: when its disagreement is negligible
+    /// against the tolerance. The reported residuals then include that disagreement.
+    fast: bool,
+    /// The disagreement added to fast residuals (0 when not fast).
+    model_error: f64,
+}
+
+impl<'a> Residuals<'a> {
+    /// Chooses the closed-form or the chain's FK for a solve with tolerance `tol`.
+    fn new(
+        chain: &'a Chain,
+        geometry: &'a UrGeometry,
+        target: &'a Isometry3<f64>,
+        tol: &Tolerance,
+    ) -> Self {
+        let fast = geometry.model_error < 1e-3 * tol.position_m.min(tol.orientation_rad);
+        let model_error = if fast { geometry.model_error } else { 0.0 };
+        Self {
+            chain,
+            geometry,
+            target,
+            fast,
+            model_error,
+        }
+    }
+
+    /// The residual of joint values `q`.
+    fn of(&self, q: &[f64; 6]) -> (f64, f64) {
+        if self.fast {
+            let (dp, dr) = self.geometry.residual(q, self.target);
+            (dp + self.model_error, dr + self.model_error)
+        } else {
+            crate::chain::pose_error(&self.chain.fk_values(q), self.target)
+        }
+    }
+
+    /// The residual of a fresh candidate whose joint values (2π variants of its θ, which leave
+    /// the pose unchanged) are `q`: from the solver's own sines and cosines when fast.
+    fn of_candidate(&self, candidate: &Candidate, q: &[f64; 6]) -> (f64, f64) {
+        if self.fast {
+            let (dp, dr) = self.geometry.candidate_residual(candidate);
+            (dp + self.model_error, dr + self.model_error)
+        } else {
+            self.of(q)
+        }
+    }
+}
+
+/// What the analytic solver gathers over the closed-form candidates of one target. Filled in
+/// place by [`AnalyticSolver::verify`] and read by reference: at ~600 bytes, moving it by value
+/// costs a measurable share of a sub-microsecond solve.
+struct Verified {
+    /// Distinct solutions within tolerance and limits: joint values, position and orientation
+    /// residual, in candidate order.
+    solutions: SmallVec<[([f64; 6], f64, f64); 8]>,
+    /// Whether any candidate could be wrapped into the joint limits.
+    any_in_limits: bool,
+    /// The smallest residual seen (position, orientation) and its configuration.
+    best: (f64, f64, Option<[f64; 6]>),
+    /// Polishing steps taken over all candidates.
+    iterations: usize,
+}
+
+impl Default for Verified {
+    /// Nothing gathered yet.
+    fn default() -> Self {
+        Self {
+            solutions: SmallVec::new(),
+            any_in_limits: false,
+            best: (f64::INFINITY, f64::INFINITY, None),
+            iterations: 0,
+        }
+    }
+}
+
+impl Verified {
+    /// Takes in a verified candidate `q` with residual `(dp, dr)`: tracks the best residual, and
+    /// keeps `q` if it meets the tolerance, is (after polishing) within limits, and is not a
+    /// duplicate (within `duplicate_tol`) of one kept before.
+    fn record(
+        &mut self,
+        chain: &Chain,
+        q: [f64; 6],
+        (dp, dr): (f64, f64),
+        polished: bool,
+        tol: &Tolerance,
+        duplicate_tol: f64,
+    ) {
+        if dp.max(dr) < self.best.0.max(self.best.1) {
+            self.best = (dp, dr, Some(q));
+        }
+        if dp > tol.position_m
+            || dr > tol.orientation_rad
+            || (polished && !chain.within_limits(&q, 0.0))
+        {
+            return;
+        }
+        let duplicate = self.solutions.iter().any(|(other, _, _)| {
+            other
+                .iter()
+                .zip(&q)
+                .all(|(a, b)| (a - b).abs() < duplicate_tol)
+        });
+        if !duplicate {
+            self.solutions.push((q, dp, dr));
+        }
+    }
+
+    /// The error for a target without solutions; `no_candidates` when the closed form had none.
+    fn unreachable(&self, no_candidates: bool, start: Instant) -> IkError {
+        let reason = if no_candidates {
+            UnreachableReason::OutOfReach
+        } else if !self.any_in_limits {
+            UnreachableReason::OutsideJointLimits
+        } else {
+            UnreachableReason::ToleranceNotMet
+        };
+        IkError::Unreachable(Box::new(Unreachable {
+            reason,
+            solver: SolverKind::Analytic,
+            best_position_error_m: self.best.0,
+            best_orientation_error_rad: self.best.1,
+            best_joints: self.best.2.map(|q| JointVector::from_trusted_slice(&q)),
+            iterations: self.iterations,
+            restarts: 0,
+            elapsed: start.elapsed(),
+        }))
+    }
+
+    /// The outcome: solutions nearest `reference` first (only the nearest for
+    /// [`SolutionSet::Best`]).
+    fn outcome(&self, reference: &[f64; 6], set: SolutionSet, start: Instant) -> IkOutcome {
+        let distance = |q: &[f64; 6]| {
+            q.iter()
+                .zip(reference)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+        };
+        let mut keyed: SmallVec<[(f64, usize); 8]> = self
+            .solutions
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (distance(&s.0), i))
+            .collect();
+        keyed.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        if set == SolutionSet::Best {
+            keyed.truncate(1);
+        }
+        IkOutcome {
+            solutions: keyed
+                .iter()
+                .filter_map(|(_, i)| self.solutions.get(*i).copied())
+                .map(|(q, dp, dr)| IkSolution {
+                    joints: JointVector::from_trusted_slice(&q),
+                    position_error_m: dp,
+                    orientation_error_rad: dr,
+                })
+                .collect(),
+            solver: SolverKind::Analytic,
+            iterations: self.iterations,
+            restarts: 0,
+            elapsed: start.elapsed(),
+        }
+    }
+}
+
+/// `value + 2πk` within `[lower, upper]` nearest `reference`, if any.
+fn nearest_variant(value: f64, reference: f64, lower: f64, upper: f64) -> Option<f64> {
+    if !(lower.is_finite() && upper.is_finite()) {
+        // Continuous joint: the variant nearest the reference.
+        let k = ((reference - value) / TAU).round();
+        return Some(value + TAU * k);
+    }
+    const SLACK: f64 = 1e-12;
+    if value >= lower && value <= upper && (value - reference).abs() <= std::f64::consts::PI {
+        return Some(value);
+    }
+    // The variant nearest the reference, then stepped by 2π into the limits if it can be.
+    let mut v = value + TAU * round_fast((reference - value) * (1.0 / TAU));
+    let mut steps = 0;
+    while v > upper + SLACK && steps < 64 {
+        v -= TAU;
+        steps += 1;
+    }
+    while v < lower - SLACK && steps < 64 {
+        v += TAU;
+        steps += 1;
+    }
+    (v >= lower - SLACK && v <= upper + SLACK).then(|| v.clamp(lower, upper))
 }
 
 /// One closed-form solution: DH θ values plus the (sin, cos) pairs already known for θ1, θ5, θ6.
@@ -93,6 +380,25 @@ pub(crate) struct Candidate {
     /// The target TCP position in frame 1.
     tcp_target_in_1: Vector3<f64>,
 }
+
+/// An angle with its sine and cosine: `(θ, sin θ, cos θ)`.
+type Angle = (f64, f64, f64);
+
+/// One wrist branch's θ6 and the arm pose it leaves for joints 2–4.
+#[derive(Debug, Clone, Copy)]
+struct Wrist {
+    /// θ6 with its sine and cosine.
+    theta6: Angle,
+    /// Frame 6 in frame 4: `Rz(θ5)·Tz(d5)·Rx(−π/2)·Rz(θ6)·Tz(d6)`.
+    t46: Frame,
+    /// Frame 4 in frame 1, as the target requires it.
+    t14: Frame,
+    /// cos θ3 the planar arm needs for `t14` (not yet clamped to [−1, 1]).
+    c3: f64,
+}
+
+/// Past-the-limit slack for clamped cosines; verification then decides (and polishing fixes).
+const COS_SLACK: f64 = 1e-6;
 
 /// θ6 offsets tried at the wrist singularity: the hint first, then ±π/8 steps away from it.
 const SINGULAR_THETA6_STEPS: [f64; 16] = {
@@ -117,181 +423,11 @@ const SINGULAR_THETA6_STEPS: [f64; 16] = {
     ]
 };
 
-/// Geometric tolerance used to recognise parallel/perpendicular/intersecting axes.
-const GEOMETRY_TOL: f64 = 1e-7;
-
-fn closest_points(
-    pa: &Vector3<f64>,
-    ua: &Vector3<f64>,
-    pb: &Vector3<f64>,
-    ub: &Vector3<f64>,
-) -> Option<(Vector3<f64>, Vector3<f64>)> {
-    let w = pa - pb;
-    let b = ua.dot(ub);
-    let denom = 1.0 - b * b;
-    if denom < 1e-12 {
-        return None;
-    }
-    let d = ua.dot(&w);
-    let e = ub.dot(&w);
-    let s = (b * e - d) / denom;
-    let t = (e - b * d) / denom;
-    Some((pa + ua * s, pb + ub * t))
-}
-
-fn angle_about(from: &Vector3<f64>, to: &Vector3<f64>, axis: &Vector3<f64>) -> f64 {
-    from.cross(to).dot(axis).atan2(from.dot(to))
-}
-
 impl UrGeometry {
     /// Recognises the UR pattern on `chain` and extracts its DH parameters; `None` when the chain
-    /// is not UR-like.
+    /// is not UR-like. The chain finds this when it is built: this is [`Chain::ur_geometry`].
     pub fn detect(chain: &Chain) -> Option<Self> {
-        if chain.dof() != 6 || !chain.joints().iter().all(|j| j.kind.is_rotational()) {
-            return None;
-        }
-        let axes = chain.axes_at_zero();
-        let [(u0, p0), (u1, p1), (u2, p2), (u3, p3), (u4, p4), (u5, p5)] =
-            <[_; 6]>::try_from(axes).ok()?;
-        let parallel = |a: &Vector3<f64>, b: &Vector3<f64>| a.cross(b).norm() < GEOMETRY_TOL;
-        let perpendicular = |a: &Vector3<f64>, b: &Vector3<f64>| a.dot(b).abs() < GEOMETRY_TOL;
-        if !(parallel(&u1, &u2)
-            && parallel(&u1, &u3)
-            && perpendicular(&u0, &u1)
-            && perpendicular(&u3, &u4)
-            && perpendicular(&u4, &u5))
-        {
-            return None;
-        }
-        let sign = |u: &Vector3<f64>, reference: &Vector3<f64>| {
-            if u.dot(reference) >= 0.0 { 1.0 } else { -1.0 }
-        };
-        let signs = [1.0, 1.0, sign(&u2, &u1), sign(&u3, &u1), 1.0, 1.0];
-        let z0 = u0;
-        let z1 = u1;
-        let z2 = u2 * signs[2];
-        let z3 = u3 * signs[3];
-        let z4 = u4;
-        let z5 = u5;
-        let intersect =
-            |pa: &Vector3<f64>, ua: &Vector3<f64>, pb: &Vector3<f64>, ub: &Vector3<f64>| {
-                let (a, b) = closest_points(pa, ua, pb, ub)?;
-                ((a - b).norm() < GEOMETRY_TOL).then_some(0.5 * (a + b))
-            };
-        let project =
-            |point: &Vector3<f64>, p: &Vector3<f64>, u: &Vector3<f64>| p + u * (point - p).dot(u);
-        // Frame 1: at the intersection of the first two axes.
-        let o1 = intersect(&p0, &z0, &p1, &z1)?;
-        let x1 = z0.cross(&z1).normalize();
-        // Frames 2, 3: common normals of the parallel axes through the previous origin.
-        let o2 = project(&o1, &p2, &z2);
-        let a2 = (o2 - o1).norm();
-        let o3 = project(&o2, &p3, &z3);
-        let a3 = (o3 - o2).norm();
-        if a2 < GEOMETRY_TOL || a3 < GEOMETRY_TOL {
-            return None;
-        }
-        let x2 = (o2 - o1) / a2;
-        let x3 = (o3 - o2) / a3;
-        // Frames 4, 5: at the wrist intersections.
-        let o4 = intersect(&p3, &z3, &p4, &z4)?;
-        let x4 = z3.cross(&z4).normalize();
-        let o5 = intersect(&p4, &z4, &p5, &z5)?;
-        let x5 = z5.cross(&z4).normalize();
-        // Frame 6: on the last axis, level with the TCP.
-        let base_from_tcp0 = chain.fk_values(&[0.0; 6]);
-        let tcp0 = base_from_tcp0.translation.vector;
-        let o6 = project(&tcp0, &o5, &z5);
-        let x6 = x5;
-        // Frame 0: on the first axis, nearest the base origin, x along x1.
-        let o0 = project(&Vector3::zeros(), &p0, &z0);
-        let x0 = x1;
-        let d1 = (o1 - o0).dot(&z0);
-        let d4 = (o4 - o3).dot(&z3);
-        let d5 = (o5 - o4).dot(&z4);
-        let d6 = (o6 - o5).dot(&z5);
-        let offsets = [
-            angle_about(&x0, &x1, &z0),
-            angle_about(&x1, &x2, &z1),
-            angle_about(&x2, &x3, &z2),
-            angle_about(&x3, &x4, &z3),
-            angle_about(&x4, &x5, &z4),
-            angle_about(&x5, &x6, &z5),
-        ];
-        let frame = |x: Vector3<f64>, z: Vector3<f64>, o: Vector3<f64>| Frame {
-            r: Matrix3::from_columns(&[x, z.cross(&x), z]),
-            p: o,
-        };
-        let base_from_dh0 = frame(x0, z0, o0);
-        let base_from_dh6 = frame(x6, z5, o6);
-        let dh6_from_tcp = base_from_dh6
-            .inverse()
-            .mul(&Frame::from_isometry(&base_from_tcp0));
-        // Re-orthonormalise (numerical noise from the constructed axes).
-        let dh6_from_tcp = Frame {
-            r: *Rotation3::from_matrix(&dh6_from_tcp.r).matrix(),
-            p: dh6_from_tcp.p,
-        };
-        let mut geometry = Self {
-            d1,
-            a2,
-            a3,
-            d4,
-            d5,
-            d6,
-            signs,
-            offsets,
-            dh0_from_base: base_from_dh0.inverse(),
-            dh6_from_tcp,
-            tcp_from_dh6: dh6_from_tcp.inverse(),
-            model_error: 0.0,
-        };
-        // Check the model against the chain at a few poses.
-        let probes: [[f64; 6]; 4] = [
-            [0.0; 6],
-            [0.3, -1.1, 0.9, -0.7, 1.3, 2.1],
-            [-2.0, 0.4, -2.3, 1.9, -0.6, -1.4],
-            [1.0, 2.0, 3.0, -1.0, -2.0, -3.0],
-        ];
-        let mut worst: f64 = 0.0;
-        for q in &probes {
-            let chain_pose = chain.fk_values(q);
-            let ours = geometry.fk(q);
-            let (dp, dr) = frame_error(&Frame::from_isometry(&chain_pose), &ours);
-            worst = worst.max(dp).max(dr);
-        }
-        if worst > 1e-6 {
-            return None;
-        }
-        geometry.model_error = worst;
-        Some(geometry)
-    }
-
-    /// `base_from_tcp` by the DH model (the chain's FK, computed in closed form).
-    fn fk(&self, q: &[f64; 6]) -> Frame {
-        let mut theta = [0.0; 6];
-        for ((t, (s, o)), v) in theta
-            .iter_mut()
-            .zip(self.signs.iter().zip(&self.offsets))
-            .zip(q)
-        {
-            *t = s * v + o;
-        }
-        let cs = theta.map(f64::sin_cos);
-        self.fk_cs(&cs)
-    }
-
-    /// DH0-from-DH6 from (sin, cos) of each θ, then to base/TCP.
-    #[inline]
-    fn fk_cs(&self, cs: &[(f64, f64); 6]) -> Frame {
-        let [(s1, c1), (s2, c2), (s3, c3), (s4, c4), (s5, c5), (s6, c6)] = *cs;
-        let t = Frame::dh(c1, s1, self.d1, 0.0, 0.0, 1.0)
-            .mul(&Frame::dh(c2, s2, 0.0, self.a2, 1.0, 0.0))
-            .mul(&Frame::dh(c3, s3, 0.0, self.a3, 1.0, 0.0))
-            .mul(&Frame::dh(c4, s4, self.d4, 0.0, 0.0, 1.0))
-            .mul(&Frame::dh(c5, s5, self.d5, 0.0, 0.0, -1.0))
-            .mul(&Frame::dh(c6, s6, self.d6, 0.0, 1.0, 0.0));
-        self.dh0_from_base.inverse().mul(&t).mul(&self.dh6_from_tcp)
+        chain.ur_geometry().cloned()
     }
 
     /// All closed-form solutions for `base_from_tcp`, as DH θ values, before wrapping into joint
@@ -302,27 +438,34 @@ impl UrGeometry {
         &self,
         base_from_tcp: &Isometry3<f64>,
         theta6_hint: f64,
-        out: &mut smallvec::SmallVec<[Candidate; 8]>,
+        out: &mut SmallVec<[Candidate; 8]>,
     ) {
         out.clear();
         let target = Frame::from_isometry(base_from_tcp);
         let t06 = self.dh0_from_base.mul(&target).mul(&self.tcp_from_dh6);
-        let (d1, a2, a3, d4, d5, d6) = (self.d1, self.a2, self.a3, self.d4, self.d5, self.d6);
-        let n = t06.r.column(0).into_owned();
-        let o = t06.r.column(1).into_owned();
+        let Some((shoulders, shoulder_count)) = self.shoulders(&t06) else {
+            return;
+        };
+        for shoulder in shoulders.iter().take(shoulder_count) {
+            self.solve_wrists(&t06, shoulder, theta6_hint, out);
+        }
+    }
+
+    /// The θ1 branches for the target `t06` (frame 6 in frame 0) and how many are distinct;
+    /// `None` when the wrist centre is on the first axis or within `d4` of it.
+    #[inline]
+    fn shoulders(&self, t06: &Frame) -> Option<([Angle; 2], usize)> {
         let p = t06.p;
         let a = t06.r.column(2).into_owned();
-        let p5 = p - a * d6;
+        let p5 = p - a * self.d6;
         let r = (p5.x * p5.x + p5.y * p5.y).sqrt();
-        // Past-the-limit slack for clamped cosines; verification then decides (and polishing fixes).
-        const SLACK: f64 = 1e-6;
-        if r < 1e-12 || d4.abs() > r * (1.0 + SLACK) {
-            return;
+        if r < 1e-12 || self.d4.abs() > r * (1.0 + COS_SLACK) {
+            return None;
         }
         // θ1 = φ + ψ or φ + π − ψ, with sin(θ1 − φ) = d4 / r.
         let phi = atan2(p5.y, p5.x);
         let (c_phi, s_phi) = (p5.x / r, p5.y / r);
-        let s_psi = (d4 / r).clamp(-1.0, 1.0);
+        let s_psi = (self.d4 / r).clamp(-1.0, 1.0);
         let c_psi = (1.0 - s_psi * s_psi).max(0.0).sqrt();
         let psi = atan2(s_psi, c_psi);
         let shoulders = [
@@ -338,113 +481,158 @@ impl UrGeometry {
             ),
         ];
         let shoulder_count = if c_psi < 1e-15 { 1 } else { 2 };
-        for &(theta1, s1, c1) in shoulders.iter().take(shoulder_count) {
-            let t16 = Frame::dh(c1, s1, d1, 0.0, 0.0, 1.0).inverse().mul(&t06);
-            let c5 = (p.x * s1 - p.y * c1 - d4) / d6;
-            if c5.abs() > 1.0 + SLACK {
+        Some((shoulders, shoulder_count))
+    }
+
+    /// Appends the candidates of one shoulder branch: each wrist flip (θ5 = ±acos c5) whose arm
+    /// can reach, with its elbow branches.
+    #[inline]
+    fn solve_wrists(
+        &self,
+        t06: &Frame,
+        &(theta1, s1, c1): &Angle,
+        theta6_hint: f64,
+        out: &mut SmallVec<[Candidate; 8]>,
+    ) {
+        let n = t06.r.column(0).into_owned();
+        let o = t06.r.column(1).into_owned();
+        let p = t06.p;
+        let t16 = Frame::dh(c1, s1, self.d1, 0.0, 0.0, 1.0).inverse().mul(t06);
+        let c5 = (p.x * s1 - p.y * c1 - self.d4) / self.d6;
+        if c5.abs() > 1.0 + COS_SLACK {
+            return;
+        }
+        let c5 = c5.clamp(-1.0, 1.0);
+        let s5_abs = (1.0 - c5 * c5).max(0.0).sqrt();
+        let acos5 = atan2(s5_abs, c5);
+        let wrist_count = if s5_abs < 1e-15 { 1 } else { 2 };
+        let n_z1 = n.x * s1 - n.y * c1;
+        let o_z1 = o.x * s1 - o.y * c1;
+        for &(theta5, s5) in [(acos5, s5_abs), (-acos5, -s5_abs)]
+            .iter()
+            .take(wrist_count)
+        {
+            let Some(wrist) = self.wrist(&t16, (s5, c5), (n_z1, o_z1), theta6_hint) else {
                 continue;
+            };
+            self.push_elbows((theta1, s1, c1), (theta5, s5, c5), &wrist, out);
+        }
+    }
+
+    /// θ6 for the wrist branch with `(sin θ5, cos θ5)`, from the target's `(n, o)` components
+    /// along z1, and the arm pose it leaves; `None` when the planar arm cannot reach it. At the
+    /// wrist singularity (sin θ5 = 0) the last axis is parallel to joints 2–4 and θ6 is free:
+    /// the hint is tried, then values stepping away from it, until the planar arm can reach.
+    #[inline]
+    fn wrist(
+        &self,
+        t16: &Frame,
+        (s5, c5): (f64, f64),
+        (n_z1, o_z1): (f64, f64),
+        theta6_hint: f64,
+    ) -> Option<Wrist> {
+        let (a2, a3) = (self.a2, self.a3);
+        let singular = s5.abs() < 1e-7;
+        let tries = if singular {
+            SINGULAR_THETA6_STEPS.len()
+        } else {
+            1
+        };
+        for step in SINGULAR_THETA6_STEPS.iter().take(tries) {
+            let (theta6, s6, c6) = if singular {
+                let theta6 = theta6_hint + step;
+                let (s, c) = theta6.sin_cos();
+                (theta6, s, c)
+            } else {
+                let (y6, x6) = (-o_z1 / s5, n_z1 / s5);
+                let h6 = (y6 * y6 + x6 * x6).sqrt();
+                (atan2(y6, x6), y6 / h6, x6 / h6)
+            };
+            let t46 = self.t46((s5, c5), (s6, c6));
+            let t14 = t16.mul(&t46.inverse());
+            let (x, y) = (t14.p.x, t14.p.y);
+            let c3 = (x * x + y * y - a2 * a2 - a3 * a3) / (2.0 * a2 * a3);
+            if c3.abs() <= 1.0 + COS_SLACK && x * x + y * y >= 1e-24 {
+                return Some(Wrist {
+                    theta6: (theta6, s6, c6),
+                    t46,
+                    t14,
+                    c3,
+                });
             }
-            let c5 = c5.clamp(-1.0, 1.0);
-            let s5_abs = (1.0 - c5 * c5).max(0.0).sqrt();
-            let acos5 = atan2(s5_abs, c5);
-            let wrist_count = if s5_abs < 1e-15 { 1 } else { 2 };
-            let n_z1 = n.x * s1 - n.y * c1;
-            let o_z1 = o.x * s1 - o.y * c1;
-            for &(theta5, s5) in [(acos5, s5_abs), (-acos5, -s5_abs)]
-                .iter()
-                .take(wrist_count)
-            {
-                // At the wrist singularity (sin θ5 = 0) the last axis is parallel to joints 2–4
-                // and θ6 is free: try the hint, then values stepping away from it, until the
-                // planar arm can reach.
-                let singular = s5.abs() < 1e-7;
-                let tries = if singular {
-                    SINGULAR_THETA6_STEPS.len()
-                } else {
-                    1
-                };
-                let mut reachable = None;
-                for step in SINGULAR_THETA6_STEPS.iter().take(tries) {
-                    let (theta6, s6, c6) = if singular {
-                        let theta6 = theta6_hint + step;
-                        let (s, c) = theta6.sin_cos();
-                        (theta6, s, c)
-                    } else {
-                        let (y6, x6) = (-o_z1 / s5, n_z1 / s5);
-                        let h6 = (y6 * y6 + x6 * x6).sqrt();
-                        (atan2(y6, x6), y6 / h6, x6 / h6)
-                    };
-                    // T46 = Rz(θ5)·Tz(d5)·Rx(−π/2)·Rz(θ6)·Tz(d6), in closed form.
-                    let t46 = Frame {
-                        r: Matrix3::new(
-                            c5 * c6,
-                            -c5 * s6,
-                            -s5,
-                            s5 * c6,
-                            -s5 * s6,
-                            c5,
-                            -s6,
-                            -c6,
-                            0.0,
-                        ),
-                        p: Vector3::new(-s5 * d6, c5 * d6, d5),
-                    };
-                    let t14 = t16.mul(&t46.inverse());
-                    let (x, y) = (t14.p.x, t14.p.y);
-                    let c3 = (x * x + y * y - a2 * a2 - a3 * a3) / (2.0 * a2 * a3);
-                    if c3.abs() <= 1.0 + SLACK && x * x + y * y >= 1e-24 {
-                        reachable = Some((theta6, s6, c6, t46, t14, c3));
-                        break;
-                    }
-                }
-                let Some((theta6, s6, c6, t46, t14, c3)) = reachable else {
-                    continue;
-                };
-                let tcp_in_4 = t46.r * self.dh6_from_tcp.p + t46.p;
-                let tcp_target_in_1 = t14.r * tcp_in_4 + t14.p;
-                let (x, y) = (t14.p.x, t14.p.y);
-                let rho = (x * x + y * y).sqrt();
-                let c3 = c3.clamp(-1.0, 1.0);
-                let s3_abs = (1.0 - c3 * c3).max(0.0).sqrt();
-                let acos3 = atan2(s3_abs, c3);
-                let elbow_count = if s3_abs < 1e-15 { 1 } else { 2 };
-                let (cb, sb) = (x / rho, y / rho);
-                let h234 = (t14.r.m21 * t14.r.m21 + t14.r.m11 * t14.r.m11).sqrt();
-                let theta234 = atan2(t14.r.m21, t14.r.m11);
-                let (s234, c234) = if h234 > 0.0 {
-                    (t14.r.m21 / h234, t14.r.m11 / h234)
-                } else {
-                    (0.0, 1.0)
-                };
-                for &(theta3, s3) in [(acos3, s3_abs), (-acos3, -s3_abs)]
-                    .iter()
-                    .take(elbow_count)
-                {
-                    let (kx, ky) = (a2 + a3 * c3, a3 * s3);
-                    let hk = (kx * kx + ky * ky).sqrt();
-                    let (ck, sk) = if hk > 0.0 {
-                        (kx / hk, ky / hk)
-                    } else {
-                        (1.0, 0.0)
-                    };
-                    // θ2 = atan2(y, x) − atan2(ky, kx), as one atan2 of the rotated vector.
-                    let (c2, s2) = (cb * ck + sb * sk, sb * ck - cb * sk);
-                    let theta2 = atan2(s2, c2);
-                    let theta4 = theta234 - theta2 - theta3;
-                    out.push(Candidate {
-                        theta: [theta1, theta2, theta3, theta4, theta5, theta6],
-                        sc1: (s1, c1),
-                        sc2: (s2, c2),
-                        sc3: (s3, c3),
-                        sc234: (s234, c234),
-                        sc5: (s5, c5),
-                        sc6: (s6, c6),
-                        t14,
-                        tcp_in_4,
-                        tcp_target_in_1,
-                    });
-                }
-            }
+        }
+        None
+    }
+
+    /// `T46 = Rz(θ5)·Tz(d5)·Rx(−π/2)·Rz(θ6)·Tz(d6)`, in closed form from sines and cosines.
+    #[inline]
+    fn t46(&self, (s5, c5): (f64, f64), (s6, c6): (f64, f64)) -> Frame {
+        Frame {
+            r: Matrix3::new(c5 * c6, -c5 * s6, -s5, s5 * c6, -s5 * s6, c5, -s6, -c6, 0.0),
+            p: Vector3::new(-s5 * self.d6, c5 * self.d6, self.d5),
+        }
+    }
+
+    /// Appends the elbow branches (θ3 = ±acos c3, then θ2 and θ4) of one shoulder (θ1) and
+    /// wrist (θ5, `wrist`) branch.
+    #[inline]
+    fn push_elbows(
+        &self,
+        (theta1, s1, c1): Angle,
+        (theta5, s5, c5): Angle,
+        wrist: &Wrist,
+        out: &mut SmallVec<[Candidate; 8]>,
+    ) {
+        let (a2, a3) = (self.a2, self.a3);
+        let Wrist {
+            theta6: (theta6, s6, c6),
+            t46,
+            t14,
+            c3,
+        } = *wrist;
+        let tcp_in_4 = t46.r * self.dh6_from_tcp.p + t46.p;
+        let tcp_target_in_1 = t14.r * tcp_in_4 + t14.p;
+        let (x, y) = (t14.p.x, t14.p.y);
+        let rho = (x * x + y * y).sqrt();
+        let c3 = c3.clamp(-1.0, 1.0);
+        let s3_abs = (1.0 - c3 * c3).max(0.0).sqrt();
+        let acos3 = atan2(s3_abs, c3);
+        let elbow_count = if s3_abs < 1e-15 { 1 } else { 2 };
+        let (cb, sb) = (x / rho, y / rho);
+        let h234 = (t14.r.m21 * t14.r.m21 + t14.r.m11 * t14.r.m11).sqrt();
+        let theta234 = atan2(t14.r.m21, t14.r.m11);
+        let (s234, c234) = if h234 > 0.0 {
+            (t14.r.m21 / h234, t14.r.m11 / h234)
+        } else {
+            (0.0, 1.0)
+        };
+        for &(theta3, s3) in [(acos3, s3_abs), (-acos3, -s3_abs)]
+            .iter()
+            .take(elbow_count)
+        {
+            let (kx, ky) = (a2 + a3 * c3, a3 * s3);
+            let hk = (kx * kx + ky * ky).sqrt();
+            let (ck, sk) = if hk > 0.0 {
+                (kx / hk, ky / hk)
+            } else {
+                (1.0, 0.0)
+            };
+            // θ2 = atan2(y, x) − atan2(ky, kx), as one atan2 of the rotated vector.
+            let (c2, s2) = (cb * ck + sb * sk, sb * ck - cb * sk);
+            let theta2 = atan2(s2, c2);
+            let theta4 = theta234 - theta2 - theta3;
+            out.push(Candidate {
+                theta: [theta1, theta2, theta3, theta4, theta5, theta6],
+                sc1: (s1, c1),
+                sc2: (s2, c2),
+                sc3: (s3, c3),
+                sc234: (s234, c234),
+                sc5: (s5, c5),
+                sc6: (s6, c6),
+                t14,
+                tcp_in_4,
+                tcp_target_in_1,
+            });
         }
     }
 
@@ -487,7 +675,7 @@ impl UrGeometry {
 
     /// FK residual (m, rad) of joint values `q` against a target.
     pub(crate) fn residual(&self, q: &[f64; 6], base_from_tcp: &Isometry3<f64>) -> (f64, f64) {
-        frame_error(&Frame::from_isometry(base_from_tcp), &self.fk(q))
+        crate::ur_geometry::frame_error(&Frame::from_isometry(base_from_tcp), &self.fk(q))
     }
 }
 
@@ -501,23 +689,6 @@ fn small_angle_from_chord(frobenius: f64) -> f64 {
     } else {
         2.0 * x.min(1.0).asin()
     }
-}
-
-/// Position (m) and rotation (rad) difference of two frames.
-#[inline]
-fn frame_error(a: &Frame, b: &Frame) -> (f64, f64) {
-    let dp = (a.p - b.p).norm();
-    let m = a.r.transpose() * b.r;
-    let sin_vec = Vector3::new(m.m32 - m.m23, m.m13 - m.m31, m.m21 - m.m12) * 0.5;
-    let cos = 0.5 * (m.m11 + m.m22 + m.m33 - 1.0);
-    let sin = sin_vec.norm();
-    // Small angles (the usual case when verifying): asin(s) ≈ s + s³/6, exact to 1e-13 here.
-    let angle = if cos > 0.0 && sin < 1e-3 {
-        sin + sin * sin * sin / 6.0
-    } else {
-        sin.atan2(cos)
-    };
-    (dp, angle)
 }
 
 /// atan(s) for s in [0, 1]: a degree-39 odd minimax polynomial (SLEEF's `atan2k` coefficients),
