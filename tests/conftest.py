@@ -4,6 +4,7 @@ from collections.abc import Iterator
 
 import pytest
 
+from graspd import Client
 from graspd.process import ServerProcess
 
 
@@ -15,6 +16,6 @@ def server() -> Iterator[ServerProcess]:
 
 
 @pytest.fixture
-def client(server: ServerProcess):  # type: ignore[no-untyped-def]
+def client(server: ServerProcess) -> Iterator[Client]:
     with server.client(max_message_bytes=128 * 1024 * 1024) as c:
         yield c

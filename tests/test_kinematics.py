@@ -4,6 +4,7 @@ bad input answered with the right code and the field named."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import grpc
@@ -12,6 +13,7 @@ import pytest
 
 from graspd import Client, GraspdError
 from graspd.geometry import matrix_from_quaternion
+from graspd.process import ServerProcess
 from graspd.v1 import geometry_pb2, kinematics_pb2
 
 CONFIGS = 1000
@@ -50,7 +52,7 @@ def registered(client: Client) -> dict[str, tuple[Path, str, str]]:
 
 
 @pytest.fixture(scope="module")
-def client(server):  # type: ignore[no-untyped-def]
+def client(server: ServerProcess) -> Iterator[Client]:
     with server.client() as c:
         yield c
 

@@ -4,11 +4,18 @@ determinism, and bad input answered with the field named."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from dataclasses import asdict, replace
+from pathlib import Path
+from typing import Any
+
 import grpc
 import numpy as np
 import pytest
 
 from graspd import Client, GraspdError
+from graspd.process import ServerProcess
+from graspd.sim.camera import DepthFrame
 from graspd.sim.frames import simulate_frame
 from graspd.v1 import geometry_pb2, grasps_pb2
 
@@ -16,23 +23,23 @@ WORKSPACE = [[-0.25, -0.25, -0.02], [0.25, 0.25, 0.3]]
 
 
 @pytest.fixture(scope="module")
-def frame():  # type: ignore[no-untyped-def]
+def frame() -> DepthFrame:
     return simulate_frame(seed=7, objects="700-999", clutter=5, rgb=False)
 
 
 @pytest.fixture(scope="module")
-def client(server):  # type: ignore[no-untyped-def]
+def client(server: ServerProcess) -> Iterator[Client]:
     with server.client(timeout=60) as c:
         yield c
 
 
-def _depth_kwargs(frame) -> dict:  # type: ignore[no-untyped-def]
+def _depth_kwargs(frame: DepthFrame) -> dict[str, Any]:
     k = frame.intrinsics
     return {"depth": frame.depth_mm, "intrinsics": (k.fx, k.fy, k.cx, k.cy),
             "world_from_camera": frame.world_from_camera, "workspace": WORKSPACE}
 
 
-def test_depth_and_cloud_give_ranked_grasps(client: Client, frame) -> None:  # type: ignore[no-untyped-def]
+def test_depth_and_cloud_give_ranked_grasps(client: Client, frame: DepthFrame) -> None:
     from_depth = client.plan_grasps(**_depth_kwargs(frame))
     from_cloud = client.plan_grasps(points=frame.deproject(),
                                     world_from_camera=frame.world_from_camera, workspace=WORKSPACE)
@@ -65,7 +72,28 @@ def test_depth_and_cloud_give_ranked_grasps(client: Client, frame) -> None:  # t
     assert from_cloud.counts["invalid_points"] == 0
 
 
-def test_same_request_same_answer(client: Client, frame) -> None:  # type: ignore[no-untyped-def]
+def test_the_answer_reports_the_gripper(client: Client, frame: DepthFrame) -> None:
+    franka = client.plan_grasps(**_depth_kwargs(frame), max_grasps=3)
+    assert franka.gripper is not None
+    assert franka.gripper.name == "franka_hand"
+    assert franka.gripper.max_width == pytest.approx(0.08)
+    assert franka.gripper.flange_to_tcp == pytest.approx(0.1034)
+    assert franka.gripper.finger_length > 0 and franka.gripper.palm_depth > 0
+    robotiq = client.plan_grasps(**_depth_kwargs(frame), max_grasps=3, gripper="robotiq_2f85")
+    assert robotiq.gripper is not None
+    assert robotiq.gripper.name == "robotiq_2f85"
+    assert robotiq.gripper.max_width == pytest.approx(0.085)
+    narrow = replace(franka.gripper, name="mine", max_width=0.05)
+    custom = client.plan_grasps(**_depth_kwargs(frame), max_grasps=3, gripper=narrow)
+    # The server checks the hand in single precision: the same geometry, to float32.
+    assert custom.gripper is not None and custom.gripper.name == "custom"
+    dims = {k: v for k, v in asdict(custom.gripper).items() if k != "name"}
+    asked = {k: v for k, v in asdict(narrow).items() if k != "name"}
+    assert dims == pytest.approx(asked, rel=1e-6)
+    assert all(g.width <= 0.05 + 1e-6 for g in custom.grasps)
+
+
+def test_same_request_same_answer(client: Client, frame: DepthFrame) -> None:
     a = client.plan_grasps(**_depth_kwargs(frame), seed=3)
     b = client.plan_grasps(**_depth_kwargs(frame), seed=3)
     assert [g.pose_in_world.tolist() for g in a.grasps] == [
@@ -73,7 +101,7 @@ def test_same_request_same_answer(client: Client, frame) -> None:  # type: ignor
     ]
 
 
-def test_top_down_constraint_and_object_target(client: Client, frame) -> None:  # type: ignore[no-untyped-def]
+def test_top_down_constraint_and_object_target(client: Client, frame: DepthFrame) -> None:
     down = client.plan_grasps(**_depth_kwargs(frame), approach=[0, 0, -1],
                               max_approach_angle=np.radians(30))
     assert down.grasps
@@ -85,7 +113,7 @@ def test_top_down_constraint_and_object_target(client: Client, frame) -> None:  
     assert only.grasps and all(g.object_id == target for g in only.grasps)
 
 
-def test_nan_points_are_dropped_and_counted(client: Client, frame) -> None:  # type: ignore[no-untyped-def]
+def test_nan_points_are_dropped_and_counted(client: Client, frame: DepthFrame) -> None:
     points = frame.deproject().copy()
     points[:10] = np.nan
     points[10:15] = 0.0
@@ -95,7 +123,7 @@ def test_nan_points_are_dropped_and_counted(client: Client, frame) -> None:  # t
     assert result.grasps
 
 
-def test_reachable_grasps_carry_joint_paths(client: Client, frame) -> None:  # type: ignore[no-untyped-def]
+def test_reachable_grasps_carry_joint_paths(client: Client, frame: DepthFrame) -> None:
     world_from_base = np.eye(4)
     world_from_base[:3, 3] = [-0.45, 0.0, 0.0]
     result = client.plan_grasps(**_depth_kwargs(frame), robot="panda",
@@ -118,7 +146,7 @@ def _raw(client: Client, request: grasps_pb2.PlanGraspsRequest) -> grpc.RpcError
     return err.value
 
 
-def test_bad_input_names_the_field(client: Client, frame) -> None:  # type: ignore[no-untyped-def]
+def test_bad_input_names_the_field(client: Client, frame: DepthFrame) -> None:
     err = _raw(client, grasps_pb2.PlanGraspsRequest())
     assert err.code() == grpc.StatusCode.INVALID_ARGUMENT and err.details().startswith("input:")
     misaligned = grasps_pb2.PointCloud(xyz=b"\0" * 13)
@@ -152,9 +180,7 @@ def test_bad_input_names_the_field(client: Client, frame) -> None:  # type: igno
     assert missing.value.details.startswith("object_id:")
 
 
-def test_rerun_recording_of_a_call_changes_nothing(tmp_path, frame) -> None:  # type: ignore[no-untyped-def]
-    from graspd.process import ServerProcess
-
+def test_rerun_recording_of_a_call_changes_nothing(tmp_path: Path, frame: DepthFrame) -> None:
     with ServerProcess(args=["--rerun", f"save:{tmp_path}"]) as server, server.client() as c:
         recorded = c.plan_grasps(**_depth_kwargs(frame), seed=5)
     with ServerProcess() as server, server.client() as c:

@@ -1,6 +1,7 @@
 """Policy serving end to end: StepPolicy and StreamPolicy against the exported TorchScript
 module's own answers, bad observation sizes, unknown models, and a client that goes away
-mid-stream. Served from ``models/testdata`` (the smoke module as a policy)."""
+mid-stream. Served from ``target/testdata`` (the smoke module as a policy, made there by
+``models/testdata/make_testdata.py``)."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from graspd import Client, GraspdError
 from graspd.process import REPO_ROOT, ServerProcess
 from graspd.v1 import policy_pb2
 
-TESTDATA = REPO_ROOT / "models" / "testdata"
+TESTDATA = REPO_ROOT / "target" / "testdata"
 
 
 @pytest.fixture(scope="module")

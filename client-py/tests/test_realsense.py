@@ -15,7 +15,6 @@ import pytest
 from graspd.realsense import (
     RealSenseError,
     RealSenseSource,
-    gripper_strips,
     import_pyrealsense2,
     main,
     plan_stream,
@@ -115,6 +114,7 @@ def test_playback_plans_grasps_through_the_server(frames: Frames, recording: Pat
     for _, result in results:
         assert not isinstance(result, Exception), result
     assert 0 < len(first.grasps) <= 5
+    assert first.gripper is not None and first.gripper.name == "franka_hand"
     ranks = [g.rank for g in first.grasps]
     assert ranks == sorted(ranks, reverse=True)
     for grasp in first.grasps:  # in the workspace of the world frame
@@ -159,6 +159,12 @@ def test_cli_prints_grasps_and_saves_rerun(frames: Frames, recording: Path, serv
     assert data[:4] == b"RRF2"
     for entity in (b"world/camera/depth", b"world/camera/points", b"world/grasps"):
         assert entity in data
+    # `save:DIR`, as the server takes it: one new file in the folder.
+    folder = tmp_path / "recordings"
+    assert main([*argv, "--frames", "1", "--json", "--rerun", f"save:{folder}"]) == 0
+    capsys.readouterr()
+    [saved] = folder.glob("graspd-realsense-*.rrd")
+    assert saved.read_bytes()[:4] == b"RRF2"
 
     assert main([*argv, "--frames", "1"]) == 0
     text = capsys.readouterr().out
@@ -259,12 +265,3 @@ def test_write_recording_checks_its_input(tmp_path: Path) -> None:
         write_recording(tmp_path / "x.db3", [np.zeros((4, 4)), np.zeros((4, 5))], (1, 1, 2, 2))
 
 
-def test_gripper_strips_follow_the_grasp_frame() -> None:
-    pose = np.eye(4)
-    pose[:3, :3] = [[0, 0, 1], [0, 1, 0], [-1, 0, 0]]  # approach (x) along world -z
-    pose[:3, 3] = [0.1, 0.2, 0.3]
-    u, stem = gripper_strips(pose, width=0.04, depth=0.01, finger_length=0.045, stem=0.04)
-    np.testing.assert_allclose(u[0], [0.1, 0.18, 0.29])  # a fingertip 1 cm past the contacts
-    np.testing.assert_allclose(u[3], [0.1, 0.22, 0.29])
-    np.testing.assert_allclose(u[1], [0.1, 0.18, 0.335])  # the finger's base, on the palm
-    np.testing.assert_allclose(stem[1], [0.1, 0.2, 0.375])

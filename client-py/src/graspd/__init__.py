@@ -4,8 +4,27 @@
 stubs live in ``graspd.v1``.
 """
 
-from graspd.client import DEFAULT_ADDRESS, Client, JointInfo, ModelInfo, RobotInfo
+from graspd.client import (
+    DEFAULT_ADDRESS,
+    Client,
+    GripperGeometry,
+    JointInfo,
+    ModelInfo,
+    PlanResult,
+    PolicySession,
+    RobotInfo,
+)
 from graspd.errors import GraspdError
 
-__all__ = ["DEFAULT_ADDRESS", "Client", "GraspdError", "JointInfo", "ModelInfo", "RobotInfo"]
+__all__ = [
+    "DEFAULT_ADDRESS",
+    "Client",
+    "GraspdError",
+    "GripperGeometry",
+    "JointInfo",
+    "ModelInfo",
+    "PlanResult",
+    "PolicySession",
+    "RobotInfo",
+]
 __version__ = "0.1.0"

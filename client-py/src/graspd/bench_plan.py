@@ -17,9 +17,12 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
+from graspd.client import Client
 from graspd.process import REPO_ROOT, ServerProcess
 from graspd.sim.frames import simulate_frame
 
@@ -36,7 +39,8 @@ def _percentile(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values), q))
 
 
-def _measure(client, kwargs: dict, calls: int, warmup: int) -> tuple[list[float], dict]:  # type: ignore[no-untyped-def]
+def _measure(client: Client, kwargs: dict[str, Any], calls: int,
+             warmup: int) -> tuple[list[float], dict[str, float]]:
     for _ in range(warmup):
         client.plan_grasps(**kwargs)
     latencies: list[float] = []
@@ -50,7 +54,7 @@ def _measure(client, kwargs: dict, calls: int, warmup: int) -> tuple[list[float]
     return latencies, {k: round(_percentile(v, 50), 3) for k, v in stages.items()}
 
 
-def _gpd_row(points: np.ndarray, calls: int) -> dict | None:
+def _gpd_row(points: npt.NDArray[np.float32], calls: int) -> dict[str, Any] | None:
     detect = os.environ.get("GPD_DETECT")
     config = os.environ.get("GPD_CONFIG")
     if not detect or not config or calls == 0:
@@ -99,11 +103,11 @@ def main(argv: list[str] | None = None) -> int:
     frame = simulate_frame(seed=args.seed, objects="700-999", clutter=5, rgb=False)
     points = frame.deproject()
     k = frame.intrinsics
-    forms = {
+    forms: dict[str, dict[str, Any]] = {
         "cloud": {"points": points},
         "depth": {"depth": frame.depth_mm, "intrinsics": (k.fx, k.fy, k.cx, k.cy)},
     }
-    rows = []
+    rows: list[dict[str, Any]] = []
     server_args = ["--low-latency"] if args.low_latency else []
     with (ServerProcess(binary=args.binary, args=server_args) as server,
           server.client(timeout=60) as client):

@@ -15,9 +15,12 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
+from graspd.client import Client
 from graspd.process import REPO_ROOT, ServerProcess
 
 __all__ = ["main"]
@@ -31,14 +34,14 @@ def _p(values: list[float], q: float) -> float:
     return round(float(np.percentile(np.asarray(values), q)), 1)
 
 
-def _stream(  # type: ignore[no-untyped-def]
-    client, model: str, obs: np.ndarray, ticks: int, period: float
+def _stream(
+    client: Client, model: str, obs: npt.NDArray[np.float32], ticks: int, period: float
 ) -> tuple[list[float], int]:
     """Round trips (µs) and missed ticks of one paced session."""
     sent: list[float] = []
     start = time.perf_counter() + 0.01
 
-    def observations() -> Iterator[np.ndarray]:
+    def observations() -> Iterator[npt.NDArray[np.float32]]:
         for tick in range(ticks):
             due = start + tick * period
             while (left := due - time.perf_counter()) > 0:
@@ -66,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="serve with the CPU latency limit held at 0 µs (needs root)")
     args = parser.parse_args(argv)
 
-    rows: list[dict] = []
+    rows: list[dict[str, Any]] = []
     server_args = ["--low-latency"] if args.low_latency else []
     with (ServerProcess(binary=args.binary, args=server_args) as server,
           server.client(timeout=10) as client):

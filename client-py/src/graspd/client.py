@@ -2,17 +2,20 @@
 
 from __future__ import annotations
 
+import queue
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from types import TracebackType
+from typing import TypedDict, TypeVar
 
 import grpc
 import numpy as np
 import numpy.typing as npt
 from google.protobuf import descriptor_pb2
-from grpc_health.v1 import health_pb2, health_pb2_grpc
-from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
+from google.protobuf.message import Message
+from grpc_health.v1 import health_pb2
+from grpc_reflection.v1alpha import reflection_pb2
 
 from graspd.errors import GraspdError
 from graspd.geometry import matrix_from_pose, pose_from_matrix
@@ -21,11 +24,14 @@ from graspd.v1 import geometry_pb2, grasps_pb2, kinematics_pb2, policy_pb2, serv
 __all__ = [
     "DEFAULT_ADDRESS",
     "Client",
+    "ClientOptions",
     "Grasp",
+    "GripperGeometry",
     "IkResult",
     "JointInfo",
     "ModelInfo",
     "PlanResult",
+    "PolicySession",
     "RobotInfo",
 ]
 
@@ -38,6 +44,11 @@ _IK_MODES = {"auto": kinematics_pb2.IK_MODE_AUTO, "analytic": kinematics_pb2.IK_
 DEFAULT_ADDRESS = "127.0.0.1:50051"
 SERVICE_NAME = "graspd.v1.GraspPlanner"
 _MAX_MESSAGE_BYTES = 64 * 1024 * 1024
+_HEALTH_CHECK = "/grpc.health.v1.Health/Check"
+_REFLECTION_INFO = "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo"
+
+_Request = TypeVar("_Request", bound=Message)
+_Response = TypeVar("_Response", bound=Message)
 
 
 @dataclass(frozen=True)
@@ -123,7 +134,7 @@ def _ik_result(result: kinematics_pb2.IkResult, dof: int) -> IkResult:
     )
 
 
-def _poses(matrices: npt.ArrayLike, name: str) -> list[object]:
+def _poses(matrices: npt.ArrayLike, name: str) -> list[geometry_pb2.Pose]:
     m = np.asarray(matrices, dtype=np.float64)
     if m.shape[-2:] != (4, 4) or m.ndim not in (2, 3):
         raise ValueError(f"{name}: expected a 4x4 matrix or (N, 4, 4), got shape {m.shape}")
@@ -154,14 +165,79 @@ class Grasp:
 
 
 @dataclass(frozen=True)
+class GripperGeometry:
+    """A parallel-jaw gripper, dimensions in metres, in the grasp frame (x = approach, y = closing
+    axis, z = x × y): ``name`` is a built-in gripper's (``franka_hand``, ``robotiq_2f85``) or
+    ``custom``.
+
+    The opening between the inner finger faces spans ``min_width``–``max_width``; each finger is
+    ``finger_length`` along x, ``finger_width`` along z and ``finger_thickness`` along y; the palm
+    the fingers are mounted on is ``palm_depth`` along x, ``palm_width`` along z and
+    ``palm_length`` along y. The TCP sits between the finger pads, ``flange_to_tcp`` from the
+    flange along the approach and ``tcp_to_fingertip`` behind the fingertips.
+    """
+
+    name: str
+    max_width: float
+    min_width: float
+    finger_length: float
+    finger_width: float
+    finger_thickness: float
+    palm_depth: float
+    palm_width: float
+    palm_length: float
+    flange_to_tcp: float
+    tcp_to_fingertip: float
+
+    @classmethod
+    def from_proto(cls, name: str, g: grasps_pb2.GripperGeometry) -> GripperGeometry:
+        return cls(
+            name=name, max_width=g.max_width, min_width=g.min_width,
+            finger_length=g.finger_length, finger_width=g.finger_width,
+            finger_thickness=g.finger_thickness, palm_depth=g.palm_depth,
+            palm_width=g.palm_width, palm_length=g.palm_length, flange_to_tcp=g.flange_to_tcp,
+            tcp_to_fingertip=g.tcp_to_fingertip,
+        )
+
+    def to_proto(self) -> grasps_pb2.GripperGeometry:
+        """The dimensions as the message a request carries (the name is not part of it)."""
+        return grasps_pb2.GripperGeometry(
+            max_width=self.max_width, min_width=self.min_width,
+            finger_length=self.finger_length, finger_width=self.finger_width,
+            finger_thickness=self.finger_thickness, palm_depth=self.palm_depth,
+            palm_width=self.palm_width, palm_length=self.palm_length,
+            flange_to_tcp=self.flange_to_tcp, tcp_to_fingertip=self.tcp_to_fingertip,
+        )
+
+
+@dataclass(frozen=True)
 class PlanResult:
-    """The answer of PlanGrasps: grasps best first, stage timings (ms) and counts."""
+    """The answer of PlanGrasps: grasps best first, stage timings (ms) and counts.
+
+    ``gripper`` is the gripper the grasps were planned and collision-checked for, as the server
+    reports it (``None`` from a server that does not).
+    """
 
     grasps: list[Grasp]
     timings_ms: dict[str, float]
     counts: dict[str, int]
     table_plane: tuple[float, float, float, float]
     ranking: str
+    gripper: GripperGeometry | None = None
+
+
+def _plan_result(response: grasps_pb2.PlanGraspsResponse) -> PlanResult:
+    counts = response.counts
+    gripper = (GripperGeometry.from_proto(response.gripper_name, response.gripper)
+               if response.HasField("gripper") else None)
+    return PlanResult(
+        grasps=[_grasp(g) for g in response.grasps],
+        timings_ms={t.stage: t.duration_ms for t in response.timings},
+        counts={f.name: getattr(counts, f.name) for f in counts.DESCRIPTOR.fields},
+        table_plane=(response.plane_a, response.plane_b, response.plane_c, response.plane_d),
+        ranking=grasps_pb2.Ranking.Name(response.ranking).removeprefix("RANKING_"),
+        gripper=gripper,
+    )
 
 
 def _vec(v: geometry_pb2.Vector3) -> list[float]:
@@ -210,6 +286,73 @@ def _robot_info(robot: kinematics_pb2.RobotInfo) -> RobotInfo:
     )
 
 
+class ClientOptions(TypedDict, total=False):
+    """The keyword arguments of :class:`Client` besides the address."""
+
+    timeout: float | None
+    max_message_bytes: int
+    channel: grpc.Channel | None
+
+
+class PolicySession:
+    """One StreamPolicy session driven one observation at a time: :meth:`step` sends an
+    observation and returns its action, so a control loop computes each observation from the
+    previous action. Ends with :meth:`close` (or as a context manager); from
+    :meth:`Client.policy_session`.
+    """
+
+    def __init__(
+        self,
+        rpc: grpc.StreamStreamMultiCallable[
+            policy_pb2.PolicyStreamRequest, policy_pb2.PolicyStreamResponse
+        ],
+        model: str,
+    ) -> None:
+        self.model = model
+        self._outbox: queue.Queue[policy_pb2.PolicyStreamRequest | None] = queue.Queue()
+        self._sequence = 0
+        self._answers = rpc(self._requests())
+
+    def _requests(self) -> Iterator[policy_pb2.PolicyStreamRequest]:
+        while (request := self._outbox.get()) is not None:
+            yield request
+
+    def step(self, observation: npt.ArrayLike) -> npt.NDArray[np.float32]:
+        """The action (A,) for one observation (D,)."""
+        self._outbox.put(policy_pb2.PolicyStreamRequest(
+            model=self.model if self._sequence == 0 else "", sequence=self._sequence,
+            observation=np.asarray(observation, dtype=np.float32).ravel(),
+        ))
+        try:
+            answer = next(self._answers)
+        except grpc.RpcError as error:
+            raise GraspdError.from_rpc_error("StreamPolicy", error) from None
+        except StopIteration:
+            raise RuntimeError(f"StreamPolicy: the stream ended before tick {self._sequence}"
+                               ) from None
+        if answer.sequence != self._sequence:
+            raise RuntimeError(f"stream answered tick {answer.sequence}, expected {self._sequence}")
+        self._sequence += 1
+        return np.asarray(answer.action, dtype=np.float32)
+
+    __call__ = step
+
+    def close(self) -> None:
+        """Ends the stream (the server sees the client finish)."""
+        self._outbox.put(None)
+
+    def __enter__(self) -> PolicySession:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
 class Client:
     """A connection to one graspd server (or a load balancer in front of several).
 
@@ -234,8 +377,16 @@ class Client:
             ],
         )
         self.stub = service_pb2_grpc.GraspPlannerStub(self._channel)
-        self._health = health_pb2_grpc.HealthStub(self._channel)
-        self._reflection = reflection_pb2_grpc.ServerReflectionStub(self._channel)
+        self._health_check = self._channel.unary_unary(
+            _HEALTH_CHECK,
+            request_serializer=health_pb2.HealthCheckRequest.SerializeToString,
+            response_deserializer=health_pb2.HealthCheckResponse.FromString,
+        )
+        self._reflection_info = self._channel.stream_stream(
+            _REFLECTION_INFO,
+            request_serializer=reflection_pb2.ServerReflectionRequest.SerializeToString,
+            response_deserializer=reflection_pb2.ServerReflectionResponse.FromString,
+        )
 
     def close(self) -> None:
         self._channel.close()
@@ -251,8 +402,15 @@ class Client:
     ) -> None:
         self.close()
 
-    def _call(self, method: str, request: object, *, timeout: float | None = None) -> object:
-        rpc = getattr(self.stub, method)
+    def _call(
+        self,
+        method: str,
+        rpc: grpc.UnaryUnaryMultiCallable[_Request, _Response],
+        request: _Request,
+        *,
+        timeout: float | None = None,
+    ) -> _Response:
+        """One unary call with the default deadline; a failure raises ``GraspdError``."""
         try:
             return rpc(request, timeout=timeout if timeout is not None else self.timeout)
         except grpc.RpcError as error:
@@ -262,13 +420,8 @@ class Client:
 
     def health(self, service: str = "", *, timeout: float | None = None) -> str:
         """The serving status of the server (``service=""``) or one service, e.g. ``SERVING``."""
-        try:
-            response = self._health.Check(
-                health_pb2.HealthCheckRequest(service=service),
-                timeout=timeout if timeout is not None else self.timeout,
-            )
-        except grpc.RpcError as error:
-            raise GraspdError.from_rpc_error("Health.Check", error) from None
+        response = self._call("Health.Check", self._health_check,
+                              health_pb2.HealthCheckRequest(service=service), timeout=timeout)
         return health_pb2.HealthCheckResponse.ServingStatus.Name(response.status)
 
     def wait_until_serving(self, *, timeout: float = 30.0) -> None:
@@ -289,7 +442,7 @@ class Client:
         requests = [reflection_pb2.ServerReflectionRequest(list_services="")]
         try:
             answers = list(
-                self._reflection.ServerReflectionInfo(
+                self._reflection_info(
                     iter(requests), timeout=timeout if timeout is not None else self.timeout
                 )
             )
@@ -299,7 +452,7 @@ class Client:
                 for name in names
             ]
             files = list(
-                self._reflection.ServerReflectionInfo(
+                self._reflection_info(
                     iter(queries), timeout=timeout if timeout is not None else self.timeout
                 )
             )
@@ -319,8 +472,9 @@ class Client:
 
     def list_robots(self) -> list[RobotInfo]:
         """The robots the server knows, built-in and registered."""
-        response = self._call("ListRobots", kinematics_pb2.ListRobotsRequest())
-        return [_robot_info(robot) for robot in response.robots]  # type: ignore[attr-defined]
+        response = self._call("ListRobots", self.stub.ListRobots,
+                              kinematics_pb2.ListRobotsRequest())
+        return [_robot_info(robot) for robot in response.robots]
 
     def register_robot(
         self,
@@ -338,8 +492,8 @@ class Client:
         )
         if tip_from_tcp is not None:
             request.tip_from_tcp.CopyFrom(pose_from_matrix(tip_from_tcp))
-        response = self._call("RegisterRobot", request)
-        return _robot_info(response.robot)  # type: ignore[attr-defined]
+        response = self._call("RegisterRobot", self.stub.RegisterRobot, request)
+        return _robot_info(response.robot)
 
     def forward_kinematics(
         self,
@@ -358,8 +512,8 @@ class Client:
         )
         if tip_from_tcp is not None:
             request.tip_from_tcp.CopyFrom(pose_from_matrix(tip_from_tcp))
-        response = self._call("ForwardKinematics", request)
-        poses = np.array([matrix_from_pose(r.tcp_in_base) for r in response.results])  # type: ignore[attr-defined]
+        response = self._call("ForwardKinematics", self.stub.ForwardKinematics, request)
+        poses = np.array([matrix_from_pose(r.tcp_in_base) for r in response.results])
         return poses[0] if single else poses
 
     def link_poses(self, robot: str, joints: npt.ArrayLike) -> dict[str, npt.NDArray[np.float64]]:
@@ -369,9 +523,9 @@ class Client:
             configurations=[kinematics_pb2.JointPositions(positions=np.asarray(joints).ravel())],
             all_links=True,
         )
-        response = self._call("ForwardKinematics", request)
+        response = self._call("ForwardKinematics", self.stub.ForwardKinematics, request)
         return {link.link: matrix_from_pose(link.pose_in_base)
-                for link in response.results[0].links}  # type: ignore[attr-defined]
+                for link in response.results[0].links}
 
     def solve_ik(
         self,
@@ -410,8 +564,8 @@ class Client:
             request.seed.positions.extend(np.asarray(seed, dtype=np.float64).ravel())
         if tip_from_tcp is not None:
             request.tip_from_tcp.CopyFrom(pose_from_matrix(tip_from_tcp))
-        response = self._call("SolveIK", request, timeout=timeout)
-        results = response.results  # type: ignore[attr-defined]
+        response = self._call("SolveIK", self.stub.SolveIK, request, timeout=timeout)
+        results = response.results
         dof = next((len(r.solutions[0].joints.positions) for r in results if r.solutions), 0)
         return [_ik_result(r, dof) for r in results]
 
@@ -426,7 +580,7 @@ class Client:
         depth_scale: float = 0.001,
         world_from_camera: npt.ArrayLike | None = None,
         workspace: npt.ArrayLike | None = None,
-        gripper: str = "franka_hand",
+        gripper: str | GripperGeometry = "franka_hand",
         ranking: str = "auto",
         max_grasps: int = 10,
         seed: int = 0,
@@ -448,12 +602,17 @@ class Client:
         ``workspace`` and ``box`` are [[xmin, ymin, zmin], [xmax, ymax, zmax]] in the world frame;
         ``approach`` (world frame) with ``max_approach_angle`` (radians) constrains the approach;
         ``robot`` with ``world_from_base`` keeps only reachable grasps and attaches joint paths.
+        ``gripper`` is a built-in gripper's name or a :class:`GripperGeometry` of its own; the
+        result's ``gripper`` is the one the server planned for.
         """
         if ranking not in _RANKINGS:
             raise ValueError(f"ranking: expected one of {sorted(_RANKINGS)}, got {ranking!r}")
-        request = grasps_pb2.PlanGraspsRequest(
-            gripper_name=gripper, ranking=_RANKINGS[ranking], max_grasps=max_grasps, seed=seed
-        )
+        request = grasps_pb2.PlanGraspsRequest(ranking=_RANKINGS[ranking], max_grasps=max_grasps,
+                                               seed=seed)
+        if isinstance(gripper, GripperGeometry):
+            request.gripper_geometry.CopyFrom(gripper.to_proto())
+        else:
+            request.gripper_name = gripper
         if (points is None) == (depth is None):
             raise ValueError("give exactly one of points or depth")
         if points is not None:
@@ -499,16 +658,8 @@ class Client:
             request.reachability.robot = robot
             if world_from_base is not None:
                 request.reachability.world_from_base.CopyFrom(pose_from_matrix(world_from_base))
-        response = self._call("PlanGrasps", request, timeout=timeout)
-        counts = response.counts  # type: ignore[attr-defined]
-        return PlanResult(
-            grasps=[_grasp(g) for g in response.grasps],  # type: ignore[attr-defined]
-            timings_ms={t.stage: t.duration_ms for t in response.timings},  # type: ignore[attr-defined]
-            counts={f.name: getattr(counts, f.name) for f in counts.DESCRIPTOR.fields},
-            table_plane=(response.plane_a, response.plane_b, response.plane_c,  # type: ignore[attr-defined]
-                         response.plane_d),  # type: ignore[attr-defined]
-            ranking=grasps_pb2.Ranking.Name(response.ranking).removeprefix("RANKING_"),  # type: ignore[attr-defined]
-        )
+        return _plan_result(self._call("PlanGrasps", self.stub.PlanGrasps, request,
+                                       timeout=timeout))
 
     # --- models and policies ---------------------------------------------------------------
 
@@ -520,9 +671,9 @@ class Client:
         request = policy_pb2.StepPolicyRequest(
             model=model, observations=rows.ravel(), batch_size=rows.shape[0]
         )
-        response = self._call("StepPolicy", request)
-        actions = np.asarray(response.actions, dtype=np.float32).reshape(  # type: ignore[attr-defined]
-            response.batch_size, response.action_dim  # type: ignore[attr-defined]
+        response = self._call("StepPolicy", self.stub.StepPolicy, request)
+        actions = np.asarray(response.actions, dtype=np.float32).reshape(
+            response.batch_size, response.action_dim
         )
         return actions[0] if single else actions
 
@@ -548,12 +699,17 @@ class Client:
         except grpc.RpcError as error:
             raise GraspdError.from_rpc_error("StreamPolicy", error) from None
 
+    def policy_session(self, model: str) -> PolicySession:
+        """A StreamPolicy session stepped one observation at a time (see
+        :class:`PolicySession`); ``stream_policy`` suits loops that are a generator."""
+        return PolicySession(self.stub.StreamPolicy, model)
+
     def list_models(self) -> list[ModelInfo]:
         """The TorchScript models the server has loaded."""
-        response = self._call("ListModels", policy_pb2.ListModelsRequest())
+        response = self._call("ListModels", self.stub.ListModels, policy_pb2.ListModelsRequest())
         kinds = {1: "grasp_quality", 2: "policy"}
         return [
             ModelInfo(m.name, kinds.get(m.kind, "unknown"), m.input_dim, m.output_dim, m.device,
                       m.manifest)
-            for m in response.models  # type: ignore[attr-defined]
+            for m in response.models
         ]

@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 
+from graspd.client import Client
 from graspd.process import ServerProcess
 
 WORKSPACE = [[-0.25, -0.25, -0.02], [0.25, 0.25, 0.3]]
@@ -17,7 +18,7 @@ def _print(text: str = "") -> None:
     sys.stdout.write(text + "\n")
 
 
-def _grasp_demo(client, seed: int) -> None:  # type: ignore[no-untyped-def]
+def _grasp_demo(client: Client, seed: int) -> None:
     from graspd.sim.camera import SimulatedD435, sample_camera_pose
     from graspd.sim.objects import object_specs
     from graspd.sim.scene import make_scene

@@ -10,8 +10,9 @@ import subprocess
 import time
 from pathlib import Path
 from types import TracebackType
+from typing import Unpack
 
-from graspd.client import Client
+from graspd.client import Client, ClientOptions
 
 __all__ = ["ServerProcess", "default_binary", "free_port"]
 
@@ -97,8 +98,9 @@ class ServerProcess:
     def log(self) -> str:
         return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
 
-    def client(self, **kwargs: object) -> Client:
-        return Client(self.address, **kwargs)  # type: ignore[arg-type]
+    def client(self, **options: Unpack[ClientOptions]) -> Client:
+        """A client of this server; ``options`` are :class:`graspd.Client`'s (``timeout``, …)."""
+        return Client(self.address, **options)
 
     def terminate(self) -> None:
         """Sends SIGTERM (graceful shutdown) without waiting."""

@@ -200,14 +200,16 @@ class GraspLiftEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         return len(pb.getContactPoints(**kw)) > 0
 
     def _opening_now(self) -> float:
-        return sum(pb.getJointState(self._robot, f, physicsClientId=self._cid)[0] for f in _FINGERS)
+        return float(
+            sum(pb.getJointState(self._robot, f, physicsClientId=self._cid)[0] for f in _FINGERS)
+        )
 
     def _obs(self) -> npt.NDArray[np.float32]:
         hpos, hyaw, hvel = self._hand()
         bpos, byaw, bvel = self._box_state()
         rel = bpos - hpos
         ryaw = _wrap(byaw - hyaw)
-        obs = np.concatenate(
+        obs: npt.NDArray[np.float64] = np.concatenate(
             [
                 (hpos - CENTRE) / 0.2,
                 [math.sin(hyaw), math.cos(hyaw)],

@@ -16,16 +16,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import queue
 import time
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from graspd.client import Client
 from graspd.rl.env import ACTION_DIM, GraspLiftEnv
 
 __all__ = ["EVAL_SEEDS", "local_policy", "main", "run_episodes", "server_policy"]
@@ -40,90 +41,60 @@ def local_policy(path: Path | str) -> Policy:
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
-        module = torch.jit.load(str(path), map_location="cpu").eval()
+        module: torch.jit.ScriptModule = torch.jit.load(str(path), map_location="cpu").eval()
     torch.set_num_threads(1)
 
     def act(obs: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
         with torch.no_grad():
-            out = module(torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1))
-        return out.numpy()[0]
+            out: torch.Tensor = module(torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1))
+        return np.asarray(out.numpy()[0], dtype=np.float32)
 
     return act
 
 
-def server_policy(client: Any, model: str = "grasp_lift") -> Policy:
+def server_policy(client: Client, model: str = "grasp_lift") -> Policy:
     """Actions from the server's unary ``StepPolicy``."""
-    from graspd.v1 import policy_pb2
 
     def act(obs: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
-        if hasattr(client, "step_policy"):
-            return np.asarray(client.step_policy(model, obs[None]), dtype=np.float32).reshape(-1)
-        req = policy_pb2.StepPolicyRequest(
-            model=model, observations=[float(x) for x in obs], batch_size=1
-        )
-        resp = client.stub.StepPolicy(req, timeout=5.0)
-        return np.asarray(resp.actions, dtype=np.float32).reshape(-1)
+        return client.step_policy(model, obs[None]).reshape(-1)
 
     return act
-
-
-class _Stream:
-    """One ``StreamPolicy`` session: send an observation, read back the matching action."""
-
-    def __init__(self, client: Any, model: str) -> None:
-        from graspd.v1 import policy_pb2
-
-        self._pb = policy_pb2
-        self._model = model
-        self._out: queue.Queue[Any] = queue.Queue()
-        self._seq = 0
-        self._responses = client.stub.StreamPolicy(self._requests())
-
-    def _requests(self) -> Iterator[Any]:
-        while True:
-            item = self._out.get()
-            if item is None:
-                return
-            yield item
-
-    def __call__(self, obs: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
-        self._out.put(
-            self._pb.PolicyStreamRequest(
-                model=self._model if self._seq == 0 else "",
-                sequence=self._seq,
-                observation=[float(x) for x in obs],
-            )
-        )
-        resp = next(self._responses)
-        if resp.sequence != self._seq:
-            raise RuntimeError(f"stream answered tick {resp.sequence}, expected {self._seq}")
-        self._seq += 1
-        return np.asarray(resp.action, dtype=np.float32)
-
-    def close(self) -> None:
-        self._out.put(None)
 
 
 def run_episodes(
-    act: Policy | Callable[[], Policy], seeds: range | list[int], *, per_episode: bool = False
+    act: Policy | None = None,
+    seeds: range | list[int] = EVAL_SEEDS,
+    *,
+    sessions: Callable[[], AbstractContextManager[Policy]] | None = None,
 ) -> dict[str, Any]:
-    """Runs one episode per seed; ``per_episode`` makes ``act()`` a factory called per episode."""
+    """Runs one episode per seed with the actions of ``act``, or of a new session per episode
+    (``sessions``, e.g. :meth:`graspd.Client.policy_session` for one StreamPolicy stream each,
+    closed when its episode ends)."""
+    if sessions is None:
+        if act is None:
+            raise ValueError("give act or sessions")
+        every = act
+
+        def sessions() -> AbstractContextManager[Policy]:
+            return nullcontext(every)
+    elif act is not None:
+        raise ValueError("give act or sessions, not both")
     env = GraspLiftEnv()
     wins, lengths, steps = 0, [], 0
     t0 = time.monotonic()
     for s in seeds:
-        policy = act() if per_episode else act  # type: ignore[operator]
-        obs, _ = env.reset(seed=s)
-        done, info, n = False, {}, 0
-        while not done:
-            action = policy(obs)
-            if action.shape != (ACTION_DIM,):
-                raise ValueError(f"policy returned shape {action.shape}, expected ({ACTION_DIM},)")
-            obs, _, terminated, truncated, info = env.step(action)
-            done = terminated or truncated
-            n += 1
-        if per_episode and hasattr(policy, "close"):
-            policy.close()
+        with sessions() as policy:
+            obs, _ = env.reset(seed=s)
+            done, n = False, 0
+            info: dict[str, Any] = {}
+            while not done:
+                action = policy(obs)
+                if action.shape != (ACTION_DIM,):
+                    raise ValueError(
+                        f"policy returned shape {action.shape}, expected ({ACTION_DIM},)")
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+                n += 1
         wins += bool(info.get("is_success"))
         lengths.append(n)
         steps += n
@@ -150,21 +121,18 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     seeds = range(args.first_seed, args.first_seed + args.episodes)
 
-    client = None
     if args.server is None:
         source = f"local {args.model}"
         result = run_episodes(local_policy(args.model), seeds)
     else:
-        from graspd import Client
-
-        client = Client(args.server)
-        client.wait_until_serving(timeout=30.0)
         source = f"server {args.server} ({args.rpc})"
-        if args.rpc == "step":
-            result = run_episodes(server_policy(client, args.name), seeds)
-        else:
-            result = run_episodes(lambda: _Stream(client, args.name), seeds, per_episode=True)
-        client.close()
+        with Client(args.server) as client:
+            client.wait_until_serving(timeout=30.0)
+            if args.rpc == "step":
+                result = run_episodes(server_policy(client, args.name), seeds)
+            else:
+                result = run_episodes(
+                    seeds=seeds, sessions=lambda: client.policy_session(args.name))
 
     summary: dict[str, Any] = {}
     if args.summary.exists():

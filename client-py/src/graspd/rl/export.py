@@ -16,13 +16,17 @@ import argparse
 import json
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
+from gymnasium import spaces
 from torch import nn
 
 from graspd.rl.env import ACTION_DIM, ACTION_SCALE, CONTROL_HZ, OBS_DIM, PHYSICS_HZ
+
+if TYPE_CHECKING:
+    from stable_baselines3.sac.policies import Actor
 
 __all__ = ["DeterministicActor", "export", "manifest_text"]
 
@@ -41,7 +45,10 @@ OBS_LAYOUT = (
 class DeterministicActor(nn.Module):
     """``obs -> low + (tanh(μ(obs)) + 1) / 2 · (high - low)`` of an SB3 SAC actor."""
 
-    def __init__(self, actor: nn.Module, low: np.ndarray, high: np.ndarray) -> None:
+    low: torch.Tensor
+    high: torch.Tensor
+
+    def __init__(self, actor: Actor, low: np.ndarray, high: np.ndarray) -> None:
         super().__init__()
         self.latent_pi = actor.latent_pi
         self.mu = actor.mu
@@ -79,7 +86,10 @@ def manifest_text(
         f"gripper (-1 closed ... +1 open "
         f"{ACTION_SCALE[4]:g} m); physical scale per action [{scale}]. {run} {ev}"
     )
-    fmt = lambda xs: "[" + ", ".join(f"{x:.1f}" for x in xs) + "]"  # noqa: E731
+
+    def fmt(xs: list[float]) -> str:
+        return "[" + ", ".join(f"{x:.1f}" for x in xs) + "]"
+
     return (
         f'name = "{NAME}"\n'
         'kind = "policy"\n'
@@ -103,6 +113,8 @@ def export(
     from stable_baselines3 import SAC
 
     model = SAC.load(model_path, device="cpu")
+    if not isinstance(model.action_space, spaces.Box):
+        raise ValueError(f"{model_path}: expected a Box action space, got {model.action_space}")
     low = model.action_space.low.astype(np.float32)
     high = model.action_space.high.astype(np.float32)
     module = DeterministicActor(model.policy.actor, low, high).eval()

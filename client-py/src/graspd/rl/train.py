@@ -62,7 +62,7 @@ def fill_demos(model: Any, episodes: int, *, noise: float, seed: int) -> int:
             obs = nxt
     # The buffer stores one row per vectorised env; each row keeps its own next observation,
     # so transitions from different episodes can share an insertion.
-    n = model.replay_buffer.n_envs
+    n = int(model.replay_buffer.n_envs)
     steps = len(rows) - len(rows) % n
     for i in range(0, steps, n):
         chunk = rows[i : i + n]
@@ -84,7 +84,8 @@ def evaluate_policy_success(
     wins = 0
     for s in seeds:
         obs, _ = env.reset(seed=s)
-        done, info = False, {}
+        done = False
+        info: dict[str, Any] = {}
         while not done:
             obs, _, terminated, truncated, info = env.step(act(obs))
             done = terminated or truncated

@@ -31,7 +31,7 @@ def save_frame(path: str | Path, frame: DepthFrame) -> Path:
     k = frame.intrinsics
     arrays: dict[str, np.ndarray] = {
         "depth_mm": frame.depth_mm.astype(np.uint16),
-        "depth_unit": np.float64(frame.depth_unit),
+        "depth_unit": np.array(frame.depth_unit, dtype=np.float64),
         "intrinsics": np.array([k.fx, k.fy, k.cx, k.cy], dtype=np.float64),
         "size": np.array([k.width, k.height], dtype=np.int64),
         "world_from_camera": np.asarray(frame.world_from_camera, dtype=np.float64),
@@ -40,7 +40,7 @@ def save_frame(path: str | Path, frame: DepthFrame) -> Path:
         arrays["rgb"] = frame.rgb
     out = Path(path)
     with out.open("wb") as f:
-        np.savez_compressed(f, **arrays)  # type: ignore[arg-type]
+        np.savez_compressed(f, allow_pickle=False, **arrays)
     return out
 
 

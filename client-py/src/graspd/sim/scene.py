@@ -359,8 +359,9 @@ def make_scene(specs: Sequence[ObjectSpec], *, seed: int = 0, count: int = 1,
     for index in chosen:
         xy = (0.0, 0.0)
         if count > 1:
-            xy = tuple(float(v) for v in scene.rng.uniform(-area / 2, area / 2, size=2))
-        scene.add_object(specs[int(index)], xy=xy)  # type: ignore[arg-type]
+            x, y = scene.rng.uniform(-area / 2, area / 2, size=2)
+            xy = (float(x), float(y))
+        scene.add_object(specs[int(index)], xy=xy)
     for body_id in list(scene.objects):
         if not scene.on_table(body_id):
             scene.remove_object(body_id)

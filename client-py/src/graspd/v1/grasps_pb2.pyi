@@ -288,7 +288,7 @@ class PlanCounts(_message.Message):
     def __init__(self, input_points: _Optional[int] = ..., invalid_points: _Optional[int] = ..., workspace_points: _Optional[int] = ..., voxel_points: _Optional[int] = ..., outlier_points: _Optional[int] = ..., table_points: _Optional[int] = ..., objects: _Optional[int] = ..., sampled: _Optional[int] = ..., collided: _Optional[int] = ..., empty: _Optional[int] = ..., out_of_range: _Optional[int] = ..., approach_rejected: _Optional[int] = ..., unreachable: _Optional[int] = ..., suppressed: _Optional[int] = ..., kept: _Optional[int] = ..., workspace_rejected: _Optional[int] = ..., candidates: _Optional[int] = ...) -> None: ...
 
 class PlanGraspsResponse(_message.Message):
-    __slots__ = ("grasps", "timings", "counts", "plane_a", "plane_b", "plane_c", "plane_d", "ranking")
+    __slots__ = ("grasps", "timings", "counts", "plane_a", "plane_b", "plane_c", "plane_d", "ranking", "gripper_name", "gripper")
     GRASPS_FIELD_NUMBER: _ClassVar[int]
     TIMINGS_FIELD_NUMBER: _ClassVar[int]
     COUNTS_FIELD_NUMBER: _ClassVar[int]
@@ -297,6 +297,8 @@ class PlanGraspsResponse(_message.Message):
     PLANE_C_FIELD_NUMBER: _ClassVar[int]
     PLANE_D_FIELD_NUMBER: _ClassVar[int]
     RANKING_FIELD_NUMBER: _ClassVar[int]
+    GRIPPER_NAME_FIELD_NUMBER: _ClassVar[int]
+    GRIPPER_FIELD_NUMBER: _ClassVar[int]
     grasps: _containers.RepeatedCompositeFieldContainer[Grasp]
     timings: _containers.RepeatedCompositeFieldContainer[StageTiming]
     counts: PlanCounts
@@ -305,4 +307,6 @@ class PlanGraspsResponse(_message.Message):
     plane_c: float
     plane_d: float
     ranking: Ranking
-    def __init__(self, grasps: _Optional[_Iterable[_Union[Grasp, _Mapping]]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ..., counts: _Optional[_Union[PlanCounts, _Mapping]] = ..., plane_a: _Optional[float] = ..., plane_b: _Optional[float] = ..., plane_c: _Optional[float] = ..., plane_d: _Optional[float] = ..., ranking: _Optional[_Union[Ranking, str]] = ...) -> None: ...
+    gripper_name: str
+    gripper: GripperGeometry
+    def __init__(self, grasps: _Optional[_Iterable[_Union[Grasp, _Mapping]]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ..., counts: _Optional[_Union[PlanCounts, _Mapping]] = ..., plane_a: _Optional[float] = ..., plane_b: _Optional[float] = ..., plane_c: _Optional[float] = ..., plane_d: _Optional[float] = ..., ranking: _Optional[_Union[Ranking, str]] = ..., gripper_name: _Optional[str] = ..., gripper: _Optional[_Union[GripperGeometry, _Mapping]] = ...) -> None: ...
