@@ -17,7 +17,7 @@ CARGO ?= cargo
 
 help:
 	@echo "make demo     start a server, query it, stop it"
-	@echo "make test     every test: cargo tests, clippy, ruff, hadolint, pytest end to end"
+	@echo "make test     every test: cargo tests, clippy, ruff, mypy, hadolint, pytest end to end"
 	@echo "make build    debug build of the server (release: make release)"
 	@echo "make proto    regenerate the Python stubs from proto/"
 	@echo "make train-policy  retrain the GraspLift policy shipped in models/"
@@ -31,8 +31,10 @@ $(STAMP): client-py/requirements.txt client-py/pyproject.toml
 
 venv: $(STAMP)
 
-models/testdata/affine.pt: models/testdata/make_testdata.py $(STAMP)
-	$(PY) models/testdata/make_testdata.py
+# The smoke-test model, made into target/ so tests never rewrite a tracked file.
+TESTDATA := target/testdata
+$(TESTDATA)/affine.pt: models/testdata/make_testdata.py models/testdata/affine.toml $(STAMP)
+	$(PY) models/testdata/make_testdata.py $(TESTDATA)
 
 build: $(STAMP)
 	$(CARGO) build --workspace --all-targets
@@ -48,16 +50,17 @@ demo: build
 
 test: test-rust test-python
 
-test-rust: build models/testdata/affine.pt
+test-rust: build $(TESTDATA)/affine.pt
 	$(CARGO) fmt --all --check
 	$(CARGO) clippy --workspace --all-targets -- -D warnings
 	$(CARGO) test --workspace
 
-test-python: build lint
+test-python: build lint $(TESTDATA)/affine.pt
 	$(PY) -m pytest client-py/tests tests
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check client-py tests
+	$(VENV)/bin/mypy --strict --config-file client-py/pyproject.toml client-py/src
 	$(VENV)/bin/hadolint Dockerfile
 
 fmt: $(STAMP)
@@ -83,7 +86,7 @@ bench-plan: release
 	$(call low_latency,$(PY) -m graspd.bench_plan --gpd-calls 0)
 
 # SolveIK single vs batch, StepPolicy and StreamPolicy (1 kHz) over loopback, in-process server.
-bench-rpc: $(STAMP)
+bench-rpc: $(STAMP) $(TESTDATA)/affine.pt
 	$(CARGO) bench -p graspd --bench rpc
 	$(call low_latency,$(CARGO) bench -p graspd --bench rpc --)
 

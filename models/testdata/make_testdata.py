@@ -1,8 +1,12 @@
-"""Writes the tiny TorchScript modules the server's unit tests load (``affine.pt``).
+"""Writes the tiny TorchScript modules the server's tests load (``affine.pt``) into a models
+folder with their manifests (default ``target/testdata``, outside the tracked tree).
 
-Run with the project's venv: ``.venv/bin/python models/testdata/make_testdata.py``.
+Run with the project's venv: ``.venv/bin/python models/testdata/make_testdata.py [OUT_DIR]``
+(``make test`` does).
 """
 
+import shutil
+import sys
 from pathlib import Path
 
 import torch
@@ -23,10 +27,16 @@ class Affine(torch.nn.Module):
         return torch.stack([y[:, 0], torch.tanh(y[:, 1])], dim=1)
 
 
+HERE = Path(__file__).resolve().parent
+
+
 def main() -> None:
-    out = Path(__file__).resolve().parent / "affine.pt"
+    out_dir = Path(sys.argv[1]) if len(sys.argv) > 1 else HERE.parents[1] / "target" / "testdata"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    out = out_dir / "affine.pt"
     torch.jit.script(Affine()).save(str(out))
-    print(f"wrote {out}")
+    shutil.copyfile(HERE / "affine.toml", out_dir / "affine.toml")
+    print(f"wrote {out} and its manifest")
 
 
 if __name__ == "__main__":

@@ -1,16 +1,16 @@
 //! Inspection: records each PlanGrasps call to rerun (`graspd serve --rerun off|save:DIR|
 //! connect:ADDR`) — the input cloud, the filtered object cloud with normals, the table, every
 //! candidate coloured by score, the refused hand frames by reason, and the returned grasps as
-//! gripper shapes — under one entity path per call. It observes the pipeline and never changes
-//! it; off, it costs nothing.
+//! gripper shapes — under one entity path per call. It is the pipeline's
+//! [`Observer`](graspd_pipeline::Observer): it sees each call after the answer is made and never
+//! changes it; off, it costs nothing.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use graspd_grasp::{Gripper, Rejection};
+use graspd_pipeline::{Observer, PlanOut, PlanRecord};
 use nalgebra::{Isometry3, Point3, Vector3};
-
-use crate::planning::PlanOut;
 
 /// Where recordings go.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -85,33 +85,28 @@ impl Inspector {
         })
     }
 
-    /// Whether calls are recorded (callers skip preparing data when not).
-    pub fn is_on(&self) -> bool {
-        self.stream.is_some()
-    }
-
-    /// Records one call. Failures to log are reported, never returned: inspection must not fail
-    /// a request.
-    pub fn record_plan(
-        &self,
-        input_in_world: &[Point3<f32>],
-        scene: &graspd_perception::Scene,
-        out: &PlanOut,
-        gripper: &Gripper,
-    ) {
-        let Some(rec) = &self.stream else { return };
-        let call = self.calls.fetch_add(1, Ordering::Relaxed);
-        if let Err(err) = log_plan(rec, call, input_in_world, scene, out, gripper) {
-            tracing::warn!(%err, "rerun logging failed");
-        }
-    }
-
     /// Flushes buffered data (at shutdown).
     pub fn flush(&self) {
         if let Some(rec) = &self.stream
             && let Err(err) = rec.flush_blocking()
         {
             tracing::warn!(%err, "rerun flush failed");
+        }
+    }
+}
+
+impl Observer for Inspector {
+    fn is_on(&self) -> bool {
+        self.stream.is_some()
+    }
+
+    /// Records one call. Failures to log are reported, never returned: inspection must not fail
+    /// a request.
+    fn observe(&self, record: &PlanRecord<'_>) {
+        let Some(rec) = &self.stream else { return };
+        let call = self.calls.fetch_add(1, Ordering::Relaxed);
+        if let Err(err) = log_plan(rec, call, record) {
+            tracing::warn!(%err, "rerun logging failed");
         }
     }
 }
@@ -174,17 +169,31 @@ fn world(pose: &Isometry3<f64>, p: &[f32; 3]) -> [f32; 3] {
     [q.x as f32, q.y as f32, q.z as f32]
 }
 
+fn xyz(p: &Point3<f32>) -> [f32; 3] {
+    [p.x, p.y, p.z]
+}
+
+/// One call under `plan/CALL`: what it saw, what it tried, what it answered.
 fn log_plan(
     rec: &rerun::RecordingStream,
     call: u64,
-    input_in_world: &[Point3<f32>],
-    scene: &graspd_perception::Scene,
-    out: &PlanOut,
-    gripper: &Gripper,
+    record: &PlanRecord<'_>,
 ) -> Result<(), rerun::RecordingStreamError> {
     rec.set_time_sequence("call", i64::try_from(call).unwrap_or(i64::MAX));
     let root = format!("plan/{call}");
-    let xyz = |p: &Point3<f32>| [p.x, p.y, p.z];
+    log_scene(rec, &root, record.input_in_world, record.scene)?;
+    log_grasps(rec, &root, record.out)?;
+    log_tried(rec, &root, record.scored, record.rejected)?;
+    log_summary(rec, &root, record.out)
+}
+
+/// The input cloud, the table, the objects by cluster and a sample of their normals.
+fn log_scene(
+    rec: &rerun::RecordingStream,
+    root: &str,
+    input_in_world: &[Point3<f32>],
+    scene: &graspd_perception::Scene,
+) -> Result<(), rerun::RecordingStreamError> {
     rec.log(
         format!("{root}/input"),
         &rerun::Points3D::new(input_in_world.iter().map(xyz))
@@ -219,13 +228,21 @@ fn log_plan(
     rec.log(
         format!("{root}/normals"),
         &rerun::Arrows3D::from_vectors(normals).with_origins(origins),
-    )?;
+    )
+}
+
+/// The returned grasps as the gripper, coloured and labelled by rank.
+fn log_grasps(
+    rec: &rerun::RecordingStream,
+    root: &str,
+    out: &PlanOut,
+) -> Result<(), rerun::RecordingStreamError> {
     let grasps = &out.grasps;
     rec.log(
         format!("{root}/grasps"),
         &rerun::LineStrips3D::new(grasps.iter().flat_map(|g| {
             gripper_strips(
-                gripper,
+                &out.gripper,
                 g.grasp.candidate.depth,
                 g.grasp.candidate.width,
                 &g.world_from_grasp,
@@ -238,16 +255,24 @@ fn log_plan(
                 .enumerate()
                 .flat_map(|(i, g)| [format!("#{i} rank {:.2}", g.grasp.rank), String::new()]),
         ),
-    )?;
-    // Every candidate as an arrow along its approach into the grasp centre, by score.
+    )
+}
+
+/// Every candidate as an arrow along its approach into the grasp centre, by score, and the
+/// refused frames, one entity per reason (toggled apart in the viewer).
+fn log_tried(
+    rec: &rerun::RecordingStream,
+    root: &str,
+    scored: &[(Isometry3<f32>, f32)],
+    rejected: &[graspd_grasp::RejectedFrame],
+) -> Result<(), rerun::RecordingStreamError> {
     rec.log(
         format!("{root}/candidates"),
-        &approach_arrows(out.scored.iter().map(|(pose, _)| pose))
-            .with_colors(out.scored.iter().map(|(_, score)| rgb(*score))),
+        &approach_arrows(scored.iter().map(|(pose, _)| pose))
+            .with_colors(scored.iter().map(|(_, score)| rgb(*score))),
     )?;
-    // Refused frames, one entity per reason (toggled apart in the viewer).
     for (why, name, [r, g, b]) in REJECTIONS {
-        let mut refused = out.rejected.iter().filter(|f| f.why == why).peekable();
+        let mut refused = rejected.iter().filter(|f| f.why == why).peekable();
         if refused.peek().is_none() {
             continue;
         }
@@ -257,6 +282,15 @@ fn log_plan(
                 .with_colors([rerun::Color::from_rgb(r, g, b)]),
         )?;
     }
+    Ok(())
+}
+
+/// The counts and stage times as text.
+fn log_summary(
+    rec: &rerun::RecordingStream,
+    root: &str,
+    out: &PlanOut,
+) -> Result<(), rerun::RecordingStreamError> {
     let counts = &out.counts;
     rec.log(
         format!("{root}/summary"),
@@ -269,16 +303,15 @@ fn log_plan(
             counts.approach_rejected,
             counts.workspace_rejected,
             counts.candidates,
-            out.unreachable,
-            grasps.len(),
+            counts.unreachable,
+            counts.kept,
             out.timings
                 .iter()
                 .map(|(stage, d)| format!("{stage} {:.2} ms", d.as_secs_f64() * 1e3))
                 .collect::<Vec<_>>()
                 .join(" · ")
         )),
-    )?;
-    Ok(())
+    )
 }
 
 #[cfg(test)]

@@ -1,14 +1,16 @@
 //! graspd: a grasp-planning service for robot cells. Inverse kinematics, 6-DoF parallel-jaw
 //! grasp planning from point clouds, and policy serving, over gRPC (`graspd.v1`).
 //!
-//! Layering: `rpc` converts protobuf to domain types and calls the domain modules
-//! (`graspd_kinematics`, `learned`); nothing in the domain knows of gRPC.
+//! This crate is the service: configuration, the gRPC layer (`rpc`: parse → domain → wire,
+//! every error mapped in `rpc::status`), the learned models (`learned`, the only module that
+//! touches libtorch), inspection (`inspect`, rerun, an observer of the pipeline), the low-latency
+//! CPU request, and serving. The domain lives in its own crates, which know nothing of gRPC:
+//! `graspd-pipeline` (one PlanGrasps call and the robots registry) over `graspd-perception`,
+//! `graspd-grasp` and `graspd-kinematics`.
 
 pub mod config;
 pub mod cpu_latency;
 pub mod inspect;
 pub mod learned;
-pub mod planning;
-pub mod robots;
 pub mod rpc;
 pub mod server;

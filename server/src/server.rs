@@ -14,9 +14,10 @@ use tonic::transport::server::TcpIncoming;
 
 use crate::config::Config;
 use crate::cpu_latency::{self, CpuLatencyRequest};
+use graspd_pipeline::{Pipeline, RobotRegistry};
+
 use crate::inspect::Inspector;
 use crate::learned::{self, ModelRegistry};
-use crate::robots::RobotRegistry;
 use crate::rpc::call::{CallLayer, CallLimits, DURATION_SECONDS};
 use crate::rpc::pb::grasp_planner_server::GraspPlannerServer;
 use crate::rpc::{Planner, pb};
@@ -62,46 +63,20 @@ pub async fn serve_on(
 ) -> anyhow::Result<()> {
     config.validate()?;
     // Held until the server stops: the kernel ends the request when the device closes.
-    let latency_request = config
-        .low_latency
-        .then(CpuLatencyRequest::hold_zero)
-        .transpose()?;
-    if latency_request.is_some() {
-        tracing::info!(
-            device = cpu_latency::DEVICE,
-            "low latency: CPU latency limit held at 0 µs, idle cores poll"
-        );
-    }
-    let device = learned::resolve_device(config.device)?;
-    learned::set_cpu_threads(config.torch_threads);
-    let models = ModelRegistry::load_dir(&config.models_dir, device)?;
-    tracing::info!(
-        device = learned::device_name(device),
-        models = ?models.names(),
-        models_dir = %config.models_dir.display(),
-        "models loaded"
-    );
+    let _latency_request = latency_request(&config)?;
     if let Some(addr) = config.metrics_listen {
         install_metrics(addr)?;
     }
-
-    let robots = RobotRegistry::with_builtins(&config.robots_dir)
-        .with_context(|| format!("robots_dir {}", config.robots_dir.display()))?;
-    tracing::info!(robots = ?robots.names(), robots_dir = %config.robots_dir.display(), "robots loaded");
-    let inspector = Arc::new(Inspector::open(&config.rerun)?);
-    let planner = Planner::new(Arc::new(models), Arc::new(robots), Arc::clone(&inspector));
+    let (planner, inspector) = planner(&config)?;
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<GraspPlannerServer<Planner>>().await;
-    let reflection_v1 = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()
-        .context("reflection service")?;
-    let reflection_v1alpha = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1alpha()
-        .context("reflection service")?;
+    let reflection = || {
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+    };
+    let reflection_v1 = reflection().build_v1().context("reflection service")?;
+    let reflection_v1alpha = reflection().build_v1alpha().context("reflection service")?;
     let planner_service = GraspPlannerServer::new(planner)
         .max_decoding_message_size(config.max_message_bytes)
         .max_encoding_message_size(config.max_message_bytes)
@@ -156,6 +131,43 @@ pub async fn serve_on(
     inspector.flush();
     tracing::info!("stopped");
     Ok(())
+}
+
+/// With `low_latency`, the CPU latency request at 0 µs.
+fn latency_request(config: &Config) -> anyhow::Result<Option<CpuLatencyRequest>> {
+    let request = config
+        .low_latency
+        .then(CpuLatencyRequest::hold_zero)
+        .transpose()?;
+    if request.is_some() {
+        tracing::info!(
+            device = cpu_latency::DEVICE,
+            "low latency: CPU latency limit held at 0 µs, idle cores poll"
+        );
+    }
+    Ok(request)
+}
+
+/// The service's state: the models (on the configured device), the built-in robots, and the
+/// PlanGrasps pipeline recording through the inspector.
+fn planner(config: &Config) -> anyhow::Result<(Planner, Arc<Inspector>)> {
+    let device = learned::resolve_device(config.device)?;
+    learned::set_cpu_threads(config.torch_threads);
+    let models = ModelRegistry::load_dir(&config.models_dir, device)?;
+    tracing::info!(
+        device = learned::device_name(device),
+        models = ?models.names(),
+        models_dir = %config.models_dir.display(),
+        "models loaded"
+    );
+    let robots = RobotRegistry::with_builtins(&config.robots_dir)
+        .with_context(|| format!("robots_dir {}", config.robots_dir.display()))?;
+    tracing::info!(robots = ?robots.names(), robots_dir = %config.robots_dir.display(), "robots loaded");
+    let inspector = Arc::new(Inspector::open(&config.rerun)?);
+    // No grasp-quality model ships yet: learned ranking answers FAILED_PRECONDITION.
+    let pipeline = Pipeline::new(Arc::new(robots), None, Arc::clone(&inspector) as _);
+    let planner = Planner::new(Arc::new(models), pipeline);
+    Ok((planner, inspector))
 }
 
 /// Resolves on SIGTERM or SIGINT (Ctrl-C).

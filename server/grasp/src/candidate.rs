@@ -4,13 +4,14 @@
 //! cuboids) and clear of the table (parry half-space), the closing region must hold enough
 //! points, and the contacts are the outermost points between the fingers along the closing axis.
 
+use graspd_geometry::Plane;
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use parry3d::math::{Pose, Rot3, Vec3};
 use parry3d::query::PointQuery;
 use parry3d::shape::{Cuboid, HalfSpace};
 
 use crate::gripper::Gripper;
-use crate::scene::{GraspScene, Plane};
+use crate::scene::GraspScene;
 
 /// How a candidate was generated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -39,11 +40,13 @@ pub struct Candidate {
     pub contacts: [Point3<f32>; 2],
     /// Outward surface normals at the contacts.
     pub contact_normals: [Vector3<f32>; 2],
-    /// The object the contacts belong to.
-    pub object_id: u32,
+    /// The object (cluster) label of the contact on the −y finger; `None` when that point is
+    /// in no object. The contacts are the outermost scene points between the fingers, so they
+    /// can be unclustered points even when the frame was built at a labelled point.
+    pub object_id: Option<u32>,
     /// Scene points between the fingers.
     pub points_in_hand: u32,
-    /// The generator.
+    /// Which frame family produced the candidate.
     pub source: Source,
 }
 
@@ -135,7 +138,7 @@ pub fn gather(
 fn table_solid(plane: &Plane, clearance: f32) -> (HalfSpace, Pose) {
     (
         HalfSpace::new(vec3(&plane.normal)),
-        Pose::from_translation(vec3(&(plane.normal * (clearance - plane.d)))),
+        Pose::from_translation(vec3(&(plane.normal.into_inner() * (clearance - plane.d)))),
     )
 }
 
@@ -176,6 +179,13 @@ pub fn table_blocks(
 
 /// Checks the hand at `origin` with axes `rotation` (columns x = approach, y = closing, z) over
 /// the gathered points; returns the best placement or why there is none.
+///
+/// Fingertip depths are tried in order; at each, the closing region must hold
+/// [`PlacementParams::min_points`], the span between the outermost points must fit the opening,
+/// and the hand centred on that span must be free of points and of the table. The first depth
+/// that passes makes the candidate. Otherwise the error is why the last depth with enough points
+/// failed ([`Rejection::OutOfRange`] or [`Rejection::Collided`]), or [`Rejection::Empty`] when
+/// none had enough.
 pub fn place(
     scene: &GraspScene,
     gripper: &Gripper,
@@ -191,91 +201,36 @@ pub fn place(
         .table
         .as_ref()
         .map(|plane| table_solid(plane, params.table_clearance));
-    let hand_rotation = parry_rotation(rotation);
+    let hand = HandPose {
+        origin: *origin,
+        rotation: *rotation,
+        parry_rotation: parry_rotation(rotation),
+    };
     for &tip in &params.tips {
-        let boxes = gripper.boxes(tip, opening, 0.0);
-        let (closing_centre, closing_half) = boxes.closing;
-        let closing = Cuboid::new(vec3(&closing_half));
-        let mut count = 0_u32;
-        let (mut low, mut high) = ((f32::INFINITY, 0_u32), (f32::NEG_INFINITY, 0_u32));
-        for (l, index) in &scratch.local {
-            if closing.contains_local_point(vec3(&(l - closing_centre))) {
-                count += 1;
-                if l.y < low.0 {
-                    low = (l.y, *index);
-                }
-                if l.y > high.0 {
-                    high = (l.y, *index);
-                }
-            }
-        }
-        if count < params.min_points {
+        let closing = ClosingRegion::new(gripper.boxes(tip, opening, 0.0).closing);
+        let span = closing.span(&scratch.local);
+        if span.count < params.min_points {
             continue;
         }
-        let width = high.0 - low.0;
+        let width = span.high.0 - span.low.0;
         if width > opening - 2.0 * params.width_margin || width < gripper.min_width {
             why = Rejection::OutOfRange;
             continue;
         }
         // Centre the fingers on the object along the closing axis.
-        let shift = (high.0 + low.0) / 2.0;
+        let shift = (span.high.0 + span.low.0) / 2.0;
         let boxes = gripper.boxes(tip, opening, shift);
         let solids = [boxes.fingers[0], boxes.fingers[1], boxes.palm];
-        let cuboids = solids.map(|(_, half)| Cuboid::new(vec3(&half)));
-        let hit = scratch.local.iter().any(|(l, _)| {
-            solids
-                .iter()
-                .zip(&cuboids)
-                .any(|((centre, _), cuboid)| cuboid.contains_local_point(vec3(&(l - centre))))
-        });
-        let hit_table = table.as_ref().is_some_and(|(half_space, table_pose)| {
-            solids.iter().zip(&cuboids).any(|((centre, _), cuboid)| {
-                let centre_in_world = origin + rotation * centre;
-                let pose = Pose::from_parts(vec3(&centre_in_world.coords), hand_rotation);
-                parry3d::query::intersection_test(&pose, cuboid, table_pose, half_space)
-                    .map_or(true, |hit| hit.intersecting)
-            })
-        });
-        if hit || hit_table {
+        if hand.hits_points(&solids, &scratch.local) || hand.hits_table(&solids, table.as_ref()) {
             why = Rejection::Collided;
             continue;
         }
-        let (Some((a, _, object_id)), Some((b, _, _))) = (scene.point(low.1), scene.point(high.1))
+        let (Some((a, _, object_id)), Some((b, _, _))) =
+            (scene.point(span.low.1), scene.point(span.high.1))
         else {
             continue;
         };
-        // A contact's normal is the mean over the surface patch the pad touches (points within
-        // a few millimetres of the outermost one) that faces that pad, not one noisy point's. A
-        // single view often sees only one side: an unseen side takes the mirror image of the seen
-        // one about the grasp's y–z plane (the symmetric-object assumption); two unseen sides
-        // leave the normals tangent, which no friction closes.
-        let closing_axis = rotation * Vector3::y();
-        let (mut na, mut nb) = (Vector3::zeros(), Vector3::zeros());
-        for (l, index) in &scratch.local {
-            if !closing.contains_local_point(vec3(&(l - closing_centre))) {
-                continue;
-            }
-            let Some(n) = scene.normals.get(*index as usize) else {
-                continue;
-            };
-            let along = n.dot(&closing_axis);
-            if l.y <= low.0 + CONTACT_PATCH && along < -FACING {
-                na += n;
-            }
-            if l.y >= high.0 - CONTACT_PATCH && along > FACING {
-                nb += n;
-            }
-        }
-        let mirror = |n: &Vector3<f32>| n - closing_axis * (2.0 * n.dot(&closing_axis));
-        let (na, nb) = match (na.try_normalize(1e-6), nb.try_normalize(1e-6)) {
-            (Some(na), Some(nb)) => (na, nb),
-            (Some(na), None) => (na, mirror(&na)),
-            (None, Some(nb)) => (mirror(&nb), nb),
-            (None, None) => {
-                let (ortho_a, ortho_b) = (rotation * Vector3::z(), rotation * Vector3::z());
-                (ortho_a, ortho_b)
-            }
-        };
+        let contact_normals = contact_normals(scene, &scratch.local, &closing, &span, rotation);
         // The grasp frame is the checked hand's: centred between the fingers (y = shift) and on
         // their mid-plane (z = 0), at the contacts' depth along the approach. (The contacts'
         // own midpoint can sit off the mid-plane by up to half a finger width; a frame there
@@ -291,13 +246,147 @@ pub fn place(
             width,
             depth: tip - x_of_mid,
             contacts: [a, b],
-            contact_normals: [na, nb],
+            contact_normals,
             object_id,
-            points_in_hand: count,
+            points_in_hand: span.count,
             source,
         });
     }
     Err(why)
+}
+
+/// The closing region between the fingers at one fingertip depth, in the hand frame.
+struct ClosingRegion {
+    centre: Vector3<f32>,
+    half: Vector3<f32>,
+}
+
+/// What the closing region holds: how many gathered points, and the outermost of them along
+/// the closing axis on either side as (hand-frame y, scene index).
+struct Span {
+    count: u32,
+    low: (f32, u32),
+    high: (f32, u32),
+}
+
+impl ClosingRegion {
+    /// The region from its (centre, half extents) box.
+    fn new((centre, half): (Vector3<f32>, Vector3<f32>)) -> Self {
+        Self { centre, half }
+    }
+
+    /// Whether the hand-frame point `l` lies inside or on the region.
+    #[inline]
+    fn contains(&self, l: &Vector3<f32>) -> bool {
+        // parry's `Cuboid::contains_local_point` (outside when a coordinate is below −half or
+        // above half), its axes tested z first: the fingers' width refuses most gathered points.
+        let d = l - self.centre;
+        let h = &self.half;
+        !(d.z < -h.z || d.z > h.z || d.y < -h.y || d.y > h.y || d.x < -h.x || d.x > h.x)
+    }
+
+    /// The gathered points inside the region and the outermost ones (the first of equals).
+    fn span(&self, local: &[(Vector3<f32>, u32)]) -> Span {
+        let mut span = Span {
+            count: 0,
+            low: (f32::INFINITY, 0),
+            high: (f32::NEG_INFINITY, 0),
+        };
+        for (l, index) in local {
+            if self.contains(l) {
+                span.count += 1;
+                if l.y < span.low.0 {
+                    span.low = (l.y, *index);
+                }
+                if l.y > span.high.0 {
+                    span.high = (l.y, *index);
+                }
+            }
+        }
+        span
+    }
+}
+
+/// A hand frame in the world, with its rotation as parry's for the table test.
+struct HandPose {
+    origin: Point3<f32>,
+    rotation: Rotation3<f32>,
+    parry_rotation: Rot3,
+}
+
+impl HandPose {
+    /// Whether a gathered hand-frame point lies in one of the hand's `solids` (fingers and
+    /// palm, as hand-frame centre and half extents).
+    fn hits_points(
+        &self,
+        solids: &[(Vector3<f32>, Vector3<f32>); 3],
+        local: &[(Vector3<f32>, u32)],
+    ) -> bool {
+        let cuboids = solids.map(|(_, half)| Cuboid::new(vec3(&half)));
+        local.iter().any(|(l, _)| {
+            solids
+                .iter()
+                .zip(&cuboids)
+                .any(|((centre, _), cuboid)| cuboid.contains_local_point(vec3(&(l - centre))))
+        })
+    }
+
+    /// Whether one of the hand's `solids` meets the table solid (a failed test counts as a
+    /// hit); never without a table.
+    fn hits_table(
+        &self,
+        solids: &[(Vector3<f32>, Vector3<f32>); 3],
+        table: Option<&(HalfSpace, Pose)>,
+    ) -> bool {
+        let Some((half_space, table_pose)) = table else {
+            return false;
+        };
+        solids.iter().any(|(centre, half)| {
+            let cuboid = Cuboid::new(vec3(half));
+            let centre_in_world = self.origin + self.rotation * centre;
+            let pose = Pose::from_parts(vec3(&centre_in_world.coords), self.parry_rotation);
+            parry3d::query::intersection_test(&pose, &cuboid, table_pose, half_space)
+                .map_or(true, |hit| hit.intersecting)
+        })
+    }
+}
+
+/// The contact normals on the −y and +y pads. A contact's normal is the mean over the surface
+/// patch the pad touches (points within a few millimetres of the outermost one) that faces that
+/// pad, not one noisy point's. A single view often sees only one side: an unseen side takes the
+/// mirror image of the seen one about the grasp's y–z plane (the symmetric-object assumption);
+/// two unseen sides leave the normals tangent, which no friction closes.
+fn contact_normals(
+    scene: &GraspScene,
+    local: &[(Vector3<f32>, u32)],
+    closing: &ClosingRegion,
+    span: &Span,
+    rotation: &Rotation3<f32>,
+) -> [Vector3<f32>; 2] {
+    let closing_axis = rotation * Vector3::y();
+    let (mut na, mut nb) = (Vector3::zeros(), Vector3::zeros());
+    for (l, index) in local {
+        if !closing.contains(l) {
+            continue;
+        }
+        let Some(n) = scene.normals.get(*index as usize) else {
+            continue;
+        };
+        let along = n.dot(&closing_axis);
+        if l.y <= span.low.0 + CONTACT_PATCH && along < -FACING {
+            na += n;
+        }
+        if l.y >= span.high.0 - CONTACT_PATCH && along > FACING {
+            nb += n;
+        }
+    }
+    let mirror = |n: &Vector3<f32>| n - closing_axis * (2.0 * n.dot(&closing_axis));
+    match (na.try_normalize(1e-6), nb.try_normalize(1e-6)) {
+        (Some(na), Some(nb)) => [na, nb],
+        (Some(na), None) => [na, mirror(&na)],
+        (None, Some(nb)) => [mirror(&nb), nb],
+        (None, None) => [rotation * Vector3::z(), rotation * Vector3::z()],
+    }
 }
 
 #[cfg(test)]
@@ -335,9 +424,9 @@ pub(crate) mod tests {
                 }
             }
         }
-        let labels = vec![0; points.len()];
+        let labels = vec![Some(0); points.len()];
         let table = Plane {
-            normal: Vector3::z(),
+            normal: Vector3::z_axis(),
             d: 0.0,
         };
         GraspScene::new(points, normals, labels, Some(table)).unwrap()

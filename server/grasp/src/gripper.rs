@@ -9,7 +9,7 @@ use nalgebra::Vector3;
 pub struct Gripper {
     /// Name for reports.
     pub name: String,
-    /// Largest and smallest opening between the inner finger faces.
+    /// Largest opening between the inner finger faces (the stroke).
     pub max_width: f32,
     /// Smallest opening that still grips.
     pub min_width: f32,
@@ -184,7 +184,7 @@ impl Gripper {
 pub struct HandBoxes {
     /// The two fingers (−y, +y).
     pub fingers: [(Vector3<f32>, Vector3<f32>); 2],
-    /// The palm.
+    /// The palm behind the fingers, spanning the closing axis.
     pub palm: (Vector3<f32>, Vector3<f32>),
     /// The closing region between the fingers.
     pub closing: (Vector3<f32>, Vector3<f32>),

@@ -1,24 +1,31 @@
-//! The grasp planner: sample candidates, score them (analytic quality, a learned [`Scorer`], or
-//! a seeded random order as the baseline), suppress near-duplicates in SE(3), keep the top K.
+//! The grasp planner: sample candidates, pre-score every one cheaply, order them (by the
+//! pre-score, a learned [`Scorer`], or a seeded random order as the baseline), compute the full
+//! analytic quality on the front of that order, suppress near-duplicates in SE(3), and return
+//! the top K with their scores and the call's [`GraspCounts`].
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
 use crate::candidate::Candidate;
+use crate::constraints::Constraints;
+use crate::counts::GraspCounts;
 use crate::gripper::Gripper;
 use crate::metrics::{self, FRICTION_GRID, Quality};
 use crate::nms::{self, NmsParams};
-use crate::sampler::{self, Constraints, RejectedFrame, SamplerParams};
+use crate::sampler::{self, RejectedFrame, SamplerParams};
 use crate::scene::GraspScene;
 
 /// Scores candidates with a learned model: a success probability in [0, 1] each.
 pub trait Scorer: Send + Sync {
     /// One score per candidate, in order.
+    ///
+    /// # Errors
+    /// Why the model could not score (the planner reports it as [`PlanError::Scorer`]).
     fn score(
         &self,
         scene: &GraspScene,
@@ -30,7 +37,7 @@ pub trait Scorer: Send + Sync {
 /// How the result is ordered.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Ranking {
-    /// Force closure, ε and depth combined.
+    /// Force closure, ε and the geometric terms combined (the full analytic score).
     Analytic,
     /// The learned scorer.
     Learned,
@@ -41,15 +48,15 @@ pub enum Ranking {
 /// Everything a planning call takes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanParams {
-    /// Candidate draw.
+    /// How candidates are drawn (samples, rotations, friction, seed).
     pub sampler: SamplerParams,
     /// Approach and workspace constraints.
     pub constraints: Constraints,
-    /// Duplicate suppression.
+    /// Thresholds of the duplicate suppression.
     pub nms: NmsParams,
     /// Grasps returned at most.
     pub max_grasps: usize,
-    /// The order.
+    /// What the result is ordered by.
     pub ranking: Ranking,
 }
 
@@ -68,9 +75,9 @@ impl Default for PlanParams {
 /// A returned grasp with its scores.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannedGrasp {
-    /// The placement.
+    /// The hand placement: grasp frame, width, depth, contacts.
     pub candidate: Candidate,
-    /// Analytic metrics.
+    /// Analytic metrics (force closure, ε, wrench-space volume).
     pub quality: Quality,
     /// Combined analytic score in [0, 1].
     pub analytic: f32,
@@ -80,37 +87,15 @@ pub struct PlannedGrasp {
     pub rank: f32,
 }
 
-/// Candidate counts of one call.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct GraspCounts {
-    /// Hand frames evaluated.
-    pub sampled: u32,
-    /// Refused for collisions.
-    pub collided: u32,
-    /// Refused as empty.
-    pub empty: u32,
-    /// Refused for the opening range.
-    pub out_of_range: u32,
-    /// Refused by the approach cone.
-    pub approach_rejected: u32,
-    /// Refused by the workspace.
-    pub workspace_rejected: u32,
-    /// Collision-free candidates.
-    pub candidates: u32,
-    /// Dropped as duplicates.
-    pub suppressed: u32,
-    /// Returned.
-    pub kept: u32,
-}
-
 /// The planner's answer.
 #[derive(Debug, Clone)]
 pub struct Planning {
-    /// Best first.
+    /// The grasps, best first.
     pub grasps: Vec<PlannedGrasp>,
-    /// Counts.
+    /// What was sampled, refused, suppressed and kept (`unreachable` is 0).
     pub counts: GraspCounts,
-    /// Stage durations: "sample", "quality", "learned", "nms".
+    /// Stage durations: "sample", "learned" (with a scorer), "quality" (which includes the
+    /// learned stage), "nms".
     pub stages: Vec<(&'static str, Duration)>,
     /// Every candidate's grasp frame with its analytic pre-score, when the sampler was asked to
     /// keep what it refused (inspection).
@@ -166,8 +151,9 @@ fn narrowness(width: f32, max_width: f32) -> f32 {
 fn pose_terms(candidate: &Candidate, scene: &GraspScene) -> (f32, f32) {
     let rotation = candidate.world_from_grasp.rotation;
     scene.table.map_or((1.0, 1.0), |plane| {
-        let closing = (rotation * nalgebra::Vector3::y()).dot(&plane.normal);
-        let approach = (rotation * nalgebra::Vector3::x()).dot(&plane.normal);
+        let up = plane.normal.into_inner();
+        let closing = (rotation * Vector3::y()).dot(&up);
+        let approach = (rotation * Vector3::x()).dot(&up);
         (1.0 - closing.abs().min(1.0), (-approach).clamp(0.0, 1.0))
     })
 }
@@ -180,7 +166,25 @@ fn geometric_score(candidate: &Candidate, scene: &GraspScene, gripper: &Gripper)
     W_DEPTH * depth + W_NARROW * narrow + W_LEVEL * flat + W_FROM_ABOVE * above
 }
 
-/// Plans grasps on `scene`.
+/// The largest coefficient of the friction grid: the force-closure term is 0 at and past it.
+fn max_grid_friction() -> f32 {
+    FRICTION_GRID.iter().copied().fold(0.0_f32, f32::max)
+}
+
+/// The force-closure term in [0, 1]: 1 for a pair that needs no friction, 0 for one that
+/// needs the grid's largest coefficient or more.
+fn force_closure_term(friction_needed: f32, max_fc: f32) -> f32 {
+    (1.0 - friction_needed / max_fc).clamp(0.0, 1.0)
+}
+
+/// Plans grasps on `scene`: samples candidates, orders them by `params.ranking`, scores the
+/// front in full, suppresses duplicates and keeps at most `params.max_grasps`, best first.
+/// `camera_in_world` orients the antipodal approaches; `scorer` is needed for
+/// [`Ranking::Learned`] and runs only for it. The same scene and parameters give the same grasps.
+///
+/// # Errors
+/// An unusable gripper, learned ranking without a scorer, a scorer that fails or returns the
+/// wrong number of scores.
 pub fn plan(
     scene: &GraspScene,
     gripper: &Gripper,
@@ -203,125 +207,40 @@ pub fn plan(
     );
     stages.push(("sample", start.elapsed()));
     let mut counts = GraspCounts {
-        sampled: sampled.evaluated,
-        collided: sampled.collided,
-        empty: sampled.empty,
-        out_of_range: sampled.out_of_range,
-        approach_rejected: sampled.approach_rejected,
-        workspace_rejected: sampled.workspace_rejected,
         candidates: sampled.candidates.len() as u32,
-        ..GraspCounts::default()
+        ..sampled.counts
     };
     let rejected = sampled.rejected;
     let candidates = sampled.candidates;
 
     // A cheap analytic pre-score orders every candidate; the hull metrics run on the front.
     let start = Instant::now();
-    let max_fc = FRICTION_GRID.iter().copied().fold(0.0_f32, f32::max);
-    let prescore: Vec<f32> = candidates
-        .iter()
-        .map(|c| {
-            let fc = (1.0 - metrics::friction_needed(&c.contacts, &c.contact_normals) / max_fc)
-                .clamp(0.0, 1.0);
-            (W_FORCE_CLOSURE * fc + geometric_score(c, scene, gripper)) / (1.0 - W_EPSILON)
-        })
-        .collect();
-    let centres = object_centres(scene);
-    let friction = params.sampler.friction;
-    let torque_scale = gripper.max_width / 2.0;
-    let reference = ideal_epsilon(friction, torque_scale);
-    let quality_of = |c: &Candidate| {
-        let centre = centres
-            .get(&c.object_id)
-            .copied()
-            .unwrap_or_else(|| Point3::from(c.world_from_grasp.translation.vector));
-        let q = metrics::quality(
-            &c.contacts,
-            &c.contact_normals,
-            &centre,
-            friction,
-            torque_scale,
-        );
-        let fc = (1.0 - q.friction_needed / max_fc).clamp(0.0, 1.0);
-        let eps = if reference > 0.0 {
-            (q.epsilon / reference).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        (
-            q,
-            W_FORCE_CLOSURE * fc + W_EPSILON * eps + geometric_score(c, scene, gripper),
-        )
-    };
-
-    let mut order: Vec<usize> = (0..candidates.len()).collect();
-    let mut learned: Vec<Option<f32>> = vec![None; candidates.len()];
-    match params.ranking {
-        Ranking::Random => {
-            order.shuffle(&mut ChaCha8Rng::seed_from_u64(
-                params.sampler.seed ^ 0x9e37_79b9_7f4a_7c15,
-            ));
-        }
-        Ranking::Analytic => sort_by(&mut order, &prescore),
-        Ranking::Learned => {
-            let start = Instant::now();
-            let scores = scorer
-                .ok_or(PlanError::NoScorer)?
-                .score(scene, gripper, &candidates)
-                .map_err(PlanError::Scorer)?;
-            stages.push(("learned", start.elapsed()));
-            if scores.len() != candidates.len() {
-                return Err(PlanError::Scorer(format!(
-                    "{} scores for {} candidates",
-                    scores.len(),
-                    candidates.len()
-                )));
-            }
-            learned = scores.iter().map(|s| Some(*s)).collect();
-            sort_by(&mut order, &scores);
-        }
-    }
-    // Full metrics on the front of the order; analytic ranking re-sorts by them.
-    let front = order.len().min(params.max_grasps.saturating_mul(4).max(32));
-    let mut scored: Vec<(usize, Quality, f32)> = order
-        .iter()
-        .take(front)
-        .filter_map(|&i| candidates.get(i).map(|c| (i, quality_of(c))))
-        .map(|(i, (q, a))| (i, q, a))
-        .collect();
-    if params.ranking == Ranking::Analytic {
-        scored.sort_by(|a, b| b.2.total_cmp(&a.2).then(a.0.cmp(&b.0)));
-    }
+    let prescore = prescores(&candidates, scene, gripper);
+    let ranked = rank(
+        scene,
+        gripper,
+        params,
+        &candidates,
+        &prescore,
+        scorer,
+        &mut stages,
+    )?;
+    let scored = FullScore::new(scene, gripper, params.sampler.friction).front(
+        &candidates,
+        &ranked.order,
+        params,
+    );
     stages.push(("quality", start.elapsed()));
 
     let start = Instant::now();
     let poses: Vec<_> = scored
         .iter()
-        .filter_map(|(i, _, _)| candidates.get(*i).map(|c| c.world_from_grasp))
+        .filter_map(|s| candidates.get(s.index).map(|c| c.world_from_grasp))
         .collect();
     let kept = nms::suppress(&poses, &params.nms, params.max_grasps);
     stages.push(("nms", start.elapsed()));
-    let n = kept.len().max(1) as f32;
-    let grasps: Vec<PlannedGrasp> = kept
-        .iter()
-        .enumerate()
-        .filter_map(|(position, &k)| {
-            let (i, quality, analytic) = *scored.get(k)?;
-            let learned = learned.get(i).copied().flatten();
-            let rank = match params.ranking {
-                Ranking::Analytic => analytic,
-                Ranking::Learned => learned.unwrap_or(0.0),
-                Ranking::Random => 1.0 - position as f32 / n,
-            };
-            Some(PlannedGrasp {
-                candidate: candidates.get(i)?.clone(),
-                quality,
-                analytic,
-                learned,
-                rank,
-            })
-        })
-        .collect();
+
+    let grasps = assemble(&kept, &scored, &candidates, &ranked.learned, params.ranking);
     counts.kept = grasps.len() as u32;
     counts.suppressed = (scored.len() as u32).saturating_sub(counts.kept);
     let scored = if params.sampler.keep_rejected {
@@ -342,6 +261,205 @@ pub fn plan(
     })
 }
 
+/// The cheap analytic score of every candidate: force closure of the contact normals and the
+/// geometric terms, without ε (rescaled so the weights present sum to 1).
+fn prescores(candidates: &[Candidate], scene: &GraspScene, gripper: &Gripper) -> Vec<f32> {
+    let max_fc = max_grid_friction();
+    candidates
+        .iter()
+        .map(|c| {
+            let fc = force_closure_term(
+                metrics::friction_needed(&c.contacts, &c.contact_normals),
+                max_fc,
+            );
+            (W_FORCE_CLOSURE * fc + geometric_score(c, scene, gripper)) / (1.0 - W_EPSILON)
+        })
+        .collect()
+}
+
+/// Candidates in the order the ranking puts them, with the learned scores when a scorer ran.
+struct Ranked {
+    /// Candidate indices, best first.
+    order: Vec<usize>,
+    /// The learned score per candidate (all `None` unless the ranking is learned).
+    learned: Vec<Option<f32>>,
+}
+
+/// Orders the candidates: by pre-score (analytic), by the scorer's scores (learned; its time is
+/// pushed as the "learned" stage), or shuffled by the seed (random). Ties go to the lower index.
+fn rank(
+    scene: &GraspScene,
+    gripper: &Gripper,
+    params: &PlanParams,
+    candidates: &[Candidate],
+    prescore: &[f32],
+    scorer: Option<&dyn Scorer>,
+    stages: &mut Vec<(&'static str, Duration)>,
+) -> Result<Ranked, PlanError> {
+    let mut order: Vec<usize> = (0..candidates.len()).collect();
+    let mut learned: Vec<Option<f32>> = vec![None; candidates.len()];
+    match params.ranking {
+        Ranking::Random => {
+            order.shuffle(&mut ChaCha8Rng::seed_from_u64(
+                params.sampler.seed ^ 0x9e37_79b9_7f4a_7c15,
+            ));
+        }
+        Ranking::Analytic => sort_by(&mut order, prescore),
+        Ranking::Learned => {
+            let start = Instant::now();
+            let scores = scorer
+                .ok_or(PlanError::NoScorer)?
+                .score(scene, gripper, candidates)
+                .map_err(PlanError::Scorer)?;
+            stages.push(("learned", start.elapsed()));
+            if scores.len() != candidates.len() {
+                return Err(PlanError::Scorer(format!(
+                    "{} scores for {} candidates",
+                    scores.len(),
+                    candidates.len()
+                )));
+            }
+            learned = scores.iter().map(|s| Some(*s)).collect();
+            sort_by(&mut order, &scores);
+        }
+    }
+    Ok(Ranked { order, learned })
+}
+
+/// A candidate with its full analytic quality and combined score.
+#[derive(Debug, Clone, Copy)]
+struct Scored {
+    /// Index of the candidate.
+    index: usize,
+    /// Its metrics.
+    quality: Quality,
+    /// Its combined analytic score.
+    analytic: f32,
+}
+
+/// What the full analytic score of a candidate needs besides the candidate.
+struct FullScore<'a> {
+    scene: &'a GraspScene,
+    gripper: &'a Gripper,
+    /// Centroid per object label, the torque centre of its grasps.
+    centres: HashMap<Option<u32>, Point3<f32>>,
+    /// Planning friction coefficient.
+    friction: f32,
+    /// Torque scale of the wrenches: half the opening.
+    torque_scale: f32,
+    /// ε of an ideal antipodal pair, the normaliser of ε.
+    reference: f32,
+    /// The friction grid's largest coefficient.
+    max_fc: f32,
+}
+
+impl<'a> FullScore<'a> {
+    fn new(scene: &'a GraspScene, gripper: &'a Gripper, friction: f32) -> Self {
+        let torque_scale = gripper.max_width / 2.0;
+        Self {
+            scene,
+            gripper,
+            centres: object_centres(scene),
+            friction,
+            torque_scale,
+            reference: ideal_epsilon(friction, torque_scale),
+            max_fc: max_grid_friction(),
+        }
+    }
+
+    /// The metrics of one candidate and its combined analytic score. Torques are taken about
+    /// the centroid of the candidate's object (of the unlabelled points when its contact is
+    /// unlabelled), or about the grasp centre when the scene has no such points.
+    fn score(&self, c: &Candidate) -> (Quality, f32) {
+        let centre = self
+            .centres
+            .get(&c.object_id)
+            .copied()
+            .unwrap_or_else(|| Point3::from(c.world_from_grasp.translation.vector));
+        let q = metrics::quality(
+            &c.contacts,
+            &c.contact_normals,
+            &centre,
+            self.friction,
+            self.torque_scale,
+        );
+        let fc = force_closure_term(q.friction_needed, self.max_fc);
+        let eps = if self.reference > 0.0 {
+            (q.epsilon / self.reference).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (
+            q,
+            W_FORCE_CLOSURE * fc + W_EPSILON * eps + geometric_score(c, self.scene, self.gripper),
+        )
+    }
+
+    /// Full scores of the front of `order`: the first `max(4 × max_grasps, 32)`. Analytic
+    /// ranking re-sorts them by the full score (ties to the lower index); the others keep
+    /// their order.
+    fn front(&self, candidates: &[Candidate], order: &[usize], params: &PlanParams) -> Vec<Scored> {
+        let front = order.len().min(params.max_grasps.saturating_mul(4).max(32));
+        let mut scored: Vec<Scored> = order
+            .iter()
+            .take(front)
+            .filter_map(|&index| {
+                let (quality, analytic) = self.score(candidates.get(index)?);
+                Some(Scored {
+                    index,
+                    quality,
+                    analytic,
+                })
+            })
+            .collect();
+        if params.ranking == Ranking::Analytic {
+            scored.sort_by(|a, b| {
+                b.analytic
+                    .total_cmp(&a.analytic)
+                    .then(a.index.cmp(&b.index))
+            });
+        }
+        scored
+    }
+}
+
+/// The returned grasps: the `kept` entries of `scored` (positions, best first) with their
+/// scores and the rank they are ordered by (the random ranking's rank falls linearly from 1 by
+/// position).
+fn assemble(
+    kept: &[usize],
+    scored: &[Scored],
+    candidates: &[Candidate],
+    learned: &[Option<f32>],
+    ranking: Ranking,
+) -> Vec<PlannedGrasp> {
+    let n = kept.len().max(1) as f32;
+    kept.iter()
+        .enumerate()
+        .filter_map(|(position, &k)| {
+            let Scored {
+                index,
+                quality,
+                analytic,
+            } = *scored.get(k)?;
+            let learned = learned.get(index).copied().flatten();
+            let rank = match ranking {
+                Ranking::Analytic => analytic,
+                Ranking::Learned => learned.unwrap_or(0.0),
+                Ranking::Random => 1.0 - position as f32 / n,
+            };
+            Some(PlannedGrasp {
+                candidate: candidates.get(index)?.clone(),
+                quality,
+                analytic,
+                learned,
+                rank,
+            })
+        })
+        .collect()
+}
+
+/// Sorts candidate indices by descending score, ties to the lower index.
 fn sort_by(order: &mut [usize], scores: &[f32]) {
     order.sort_by(|&a, &b| {
         let (sa, sb) = (
@@ -352,11 +470,11 @@ fn sort_by(order: &mut [usize], scores: &[f32]) {
     });
 }
 
-/// Centroid of each object's points.
-fn object_centres(scene: &GraspScene) -> HashMap<u32, Point3<f32>> {
-    let mut sums: HashMap<u32, (nalgebra::Vector3<f32>, u32)> = HashMap::new();
+/// Centroid of each object's points, keyed by label (`None`: the unlabelled points together).
+fn object_centres(scene: &GraspScene) -> HashMap<Option<u32>, Point3<f32>> {
+    let mut sums: HashMap<Option<u32>, (Vector3<f32>, u32)> = HashMap::new();
     for (p, l) in scene.points.iter().zip(&scene.labels) {
-        let entry = sums.entry(*l).or_insert((nalgebra::Vector3::zeros(), 0));
+        let entry = sums.entry(*l).or_insert((Vector3::zeros(), 0));
         entry.0 += p.coords;
         entry.1 += 1;
     }
@@ -371,7 +489,7 @@ fn ideal_epsilon(friction: f32, torque_scale: f32) -> f32 {
         Point3::new(-torque_scale / 2.0, 0.0, 0.0),
         Point3::new(torque_scale / 2.0, 0.0, 0.0),
     ];
-    let normals = [-nalgebra::Vector3::x(), nalgebra::Vector3::x()];
+    let normals = [-Vector3::x(), Vector3::x()];
     metrics::quality(
         &contacts,
         &normals,
@@ -486,6 +604,49 @@ mod tests {
         assert!(geometric_score(&c, &scene, &gripper) < top_down);
         assert!(narrowness(0.02, 0.08) > narrowness(0.07, 0.08));
         assert_eq!(narrowness(0.09, 0.08), 0.0);
+    }
+
+    #[test]
+    fn unlabelled_points_plan_like_one_object() {
+        // The cube's points all unlabelled: the same grasps, scored about the same centroid,
+        // with no object id.
+        let labelled = crate::candidate::tests::cube_scene();
+        let mut unlabelled = GraspScene::new(
+            labelled.points.clone(),
+            labelled.normals.clone(),
+            vec![None; labelled.len()],
+            labelled.table,
+        )
+        .unwrap();
+        unlabelled.sample_from = labelled.sample_from.clone();
+        let params = PlanParams::default();
+        let gripper = Gripper::franka_hand();
+        let a = plan(&labelled, &gripper, &params, &camera(), None).unwrap();
+        let b = plan(&unlabelled, &gripper, &params, &camera(), None).unwrap();
+        assert_eq!(a.counts, b.counts);
+        assert_eq!(a.grasps.len(), b.grasps.len());
+        for (a, b) in a.grasps.iter().zip(&b.grasps) {
+            assert_eq!(a.candidate.object_id, Some(0));
+            assert_eq!(b.candidate.object_id, None);
+            let relabelled = Candidate {
+                object_id: None,
+                ..a.candidate.clone()
+            };
+            assert_eq!(relabelled, b.candidate);
+            assert_eq!(
+                (a.quality, a.analytic, a.rank),
+                (b.quality, b.analytic, b.rank)
+            );
+        }
+        assert_eq!(a.counts.unreachable, 0);
+        assert_eq!(
+            a.counts.candidates,
+            a.counts.sampled
+                - a.counts.collided
+                - a.counts.empty
+                - a.counts.out_of_range
+                - a.counts.workspace_rejected
+        );
     }
 
     #[test]

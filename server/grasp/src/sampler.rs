@@ -2,8 +2,9 @@
 //! (approach against the normal, several rotations about it, as GPD searches), frames closing
 //! along an upright face's normal from above (thin walls and plates whose far face is unseen)
 //! and antipodal frames (closing along the line to an opposite surface point inside the
-//! friction cone, several approaches about that line). Every frame goes through the
-//! hand-placement check; work is split over threads and the result does not depend on how.
+//! friction cone, several approaches about that line). Every frame goes through the approach
+//! constraint, the hand-placement check and the workspace constraint, and its outcome is counted
+//! in a [`GraspCounts`]; work is split over threads and the result does not depend on how.
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -11,6 +12,8 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::candidate::{self, Candidate, PlacementParams, Rejection, Scratch, Source};
+use crate::constraints::Constraints;
+use crate::counts::GraspCounts;
 use crate::gripper::Gripper;
 use crate::scene::GraspScene;
 
@@ -46,46 +49,14 @@ impl Default for SamplerParams {
     }
 }
 
-/// Constraints on the grasps returned.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Constraints {
-    /// Approach within `.1` radians of the unit direction `.0` (world frame).
-    pub approach: Option<(Vector3<f32>, f32)>,
-    /// Grasp centres inside this box (world frame): min and max corners.
-    pub workspace: Option<(Point3<f32>, Point3<f32>)>,
-}
-
-impl Constraints {
-    fn approach_ok(&self, x: &Vector3<f32>) -> bool {
-        self.approach
-            .is_none_or(|(direction, angle)| x.dot(&direction) >= angle.cos())
-    }
-
-    fn workspace_ok(&self, p: &Point3<f32>) -> bool {
-        self.workspace.is_none_or(|(lo, hi)| {
-            (0..3)
-                .all(|i| p.coords.get(i) >= lo.coords.get(i) && p.coords.get(i) <= hi.coords.get(i))
-        })
-    }
-}
-
 /// What a draw produced.
 #[derive(Debug, Default)]
 pub struct Sampled {
     /// Accepted candidates, in draw order.
     pub candidates: Vec<Candidate>,
-    /// Hand frames evaluated.
-    pub evaluated: u32,
-    /// Refusals by reason.
-    pub collided: u32,
-    /// Too few points between the fingers.
-    pub empty: u32,
-    /// Object wider or narrower than the gripper.
-    pub out_of_range: u32,
-    /// Outside the approach cone.
-    pub approach_rejected: u32,
-    /// Outside the workspace.
-    pub workspace_rejected: u32,
+    /// Frames evaluated and refused, by reason (`candidates`, `suppressed`, `kept` and
+    /// `unreachable` are left 0 for the planner and its caller).
+    pub counts: GraspCounts,
     /// Refused frames with their reasons, when [`SamplerParams::keep_rejected`] asks for them.
     pub rejected: Vec<RejectedFrame>,
 }
@@ -109,36 +80,25 @@ impl Sampled {
         rotation: &Rotation3<f32>,
         keep: bool,
     ) {
-        if !matches!(outcome, Err(Rejection::Approach)) {
-            self.evaluated += 1;
-        }
-        if keep && let Err(why) = outcome {
-            self.rejected.push(RejectedFrame {
+        let refused = outcome.as_ref().err().copied();
+        self.counts.record(refused);
+        match outcome {
+            Ok(candidate) => self.candidates.push(candidate),
+            Err(why) if keep => self.rejected.push(RejectedFrame {
                 world_from_hand: Isometry3::from_parts(
                     Translation3::from(origin.coords),
                     UnitQuaternion::from_rotation_matrix(rotation),
                 ),
                 why,
-            });
-        }
-        match outcome {
-            Ok(candidate) => self.candidates.push(candidate),
-            Err(Rejection::Collided) => self.collided += 1,
-            Err(Rejection::Empty) => self.empty += 1,
-            Err(Rejection::OutOfRange) => self.out_of_range += 1,
-            Err(Rejection::Approach) => self.approach_rejected += 1,
-            Err(Rejection::Workspace) => self.workspace_rejected += 1,
+            }),
+            Err(_) => {}
         }
     }
 
+    /// Appends `other`'s candidates and refused frames after these, and adds its counts.
     fn merge(mut self, other: Sampled) -> Sampled {
         self.candidates.extend(other.candidates);
-        self.evaluated += other.evaluated;
-        self.collided += other.collided;
-        self.empty += other.empty;
-        self.out_of_range += other.out_of_range;
-        self.approach_rejected += other.approach_rejected;
-        self.workspace_rejected += other.workspace_rejected;
+        self.counts += other.counts;
         self.rejected.extend(other.rejected);
         self
     }
@@ -160,7 +120,10 @@ fn basis(axis: &Vector3<f32>) -> (Vector3<f32>, Vector3<f32>) {
     (u, axis.cross(&u))
 }
 
-/// Draws candidates from `scene` for `gripper`.
+/// Draws candidates from `scene` for `gripper`: the surface points drawn by
+/// [`SamplerParams::seed`], and from each the normal-aligned, along-normal and antipodal hand
+/// frames, every one through the approach constraint, the placement check and the workspace.
+/// Candidates come in draw order (point by point, frames in that order), whatever the threads.
 pub fn sample(
     scene: &GraspScene,
     gripper: &Gripper,
@@ -171,117 +134,211 @@ pub fn sample(
     if scene.is_empty() || params.num_samples == 0 {
         return Sampled::default();
     }
+    let picks = draw_points(scene, params);
+    let frames = FrameSearch::new(scene, gripper, params, constraints, camera_in_world);
+    picks
+        .par_iter()
+        .map_init(Scratch::default, |scratch, &index| {
+            frames.at_point(index, scratch)
+        })
+        .collect::<Vec<_>>()
+        .into_iter()
+        .fold(Sampled::default(), Sampled::merge)
+}
+
+/// The indices of the surface points frames are built at: `num_samples` draws (with
+/// replacement) from [`GraspScene::sample_from`] when set (none from an empty pool), else from
+/// every point. `scene` must not be empty.
+fn draw_points(scene: &GraspScene, params: &SamplerParams) -> Vec<u32> {
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
-    let picks: Vec<u32> = match &scene.sample_from {
-        Some(pool) if pool.is_empty() => return Sampled::default(),
+    match &scene.sample_from {
+        Some(pool) if pool.is_empty() => Vec::new(),
         Some(pool) => (0..params.num_samples)
             .filter_map(|_| pool.get(rng.random_range(0..pool.len())).copied())
             .collect(),
         None => (0..params.num_samples)
             .map(|_| rng.random_range(0..scene.len() as u32))
             .collect(),
-    };
-    let rotations = params.rotations.max(1);
-    let placement = PlacementParams {
-        tips: [0.03, 0.02, 0.01],
-        min_points: params.min_points_in_hand,
-        width_margin: 0.002,
-        table_clearance: 0.002,
-    };
-    let antipodal = PlacementParams {
-        tips: [0.02, 0.01, 0.0].map(|t| t + gripper.tcp_to_fingertip),
-        ..placement
-    };
-    let cone_cos = 1.0 / (1.0 + params.friction * params.friction).sqrt();
-    let up = scene.table.map_or(Vector3::z(), |table| table.normal);
-    let keep = params.keep_rejected;
-    picks
-        .par_iter()
-        .map_init(Scratch::default, |scratch, &index| {
-            let mut out = Sampled::default();
-            let Some((p, n, label)) = scene.point(index) else {
-                return out;
+    }
+}
+
+/// The hand frames tried at each drawn point, and what they are checked against.
+struct FrameSearch<'a> {
+    scene: &'a GraspScene,
+    gripper: &'a Gripper,
+    constraints: &'a Constraints,
+    camera_in_world: &'a Point3<f32>,
+    /// Rotations (or approaches) per frame family, at least 1.
+    rotations: usize,
+    /// Placement of normal-aligned frames: the origin is the surface point, the tips reach
+    /// 1–3 cm past it.
+    normal_aligned: PlacementParams,
+    /// Placement of along-normal and antipodal frames: the origin lies on the contacts' line,
+    /// where the TCP goes, so the tips reach `tcp_to_fingertip` past it and 0–2 cm more.
+    across: PlacementParams,
+    /// Cosine of the friction cone's half-angle (the antipodal partner's normal must lie
+    /// inside it).
+    cone_cos: f32,
+    /// The table's normal, or world +z without a table.
+    up: Vector3<f32>,
+    /// Whether refused frames are kept.
+    keep: bool,
+}
+
+impl<'a> FrameSearch<'a> {
+    fn new(
+        scene: &'a GraspScene,
+        gripper: &'a Gripper,
+        params: &SamplerParams,
+        constraints: &'a Constraints,
+        camera_in_world: &'a Point3<f32>,
+    ) -> Self {
+        let normal_aligned = PlacementParams {
+            tips: [0.03, 0.02, 0.01],
+            min_points: params.min_points_in_hand,
+            width_margin: 0.002,
+            table_clearance: 0.002,
+        };
+        let across = PlacementParams {
+            tips: [0.02, 0.01, 0.0].map(|t| t + gripper.tcp_to_fingertip),
+            ..normal_aligned
+        };
+        Self {
+            scene,
+            gripper,
+            constraints,
+            camera_in_world,
+            rotations: params.rotations.max(1),
+            normal_aligned,
+            across,
+            cone_cos: 1.0 / (1.0 + params.friction * params.friction).sqrt(),
+            up: scene
+                .table
+                .map_or(Vector3::z(), |table| table.normal.into_inner()),
+            keep: params.keep_rejected,
+        }
+    }
+
+    /// Every frame at the point with this index, in order: normal-aligned, along the normal of
+    /// an upright face, antipodal.
+    fn at_point(&self, index: u32, scratch: &mut Scratch) -> Sampled {
+        let mut out = Sampled::default();
+        let Some((p, n, label)) = self.scene.point(index) else {
+            return out;
+        };
+        self.normal_aligned(&p, &n, scratch, &mut out);
+        if n.dot(&self.up).abs() < UPRIGHT_FACE {
+            self.along_normal(&p, &n, scratch, &mut out);
+        }
+        if let Some(partner) =
+            antipodal_partner(self.scene, self.gripper, &p, &n, label, self.cone_cos)
+        {
+            self.antipodal(&p, &partner, scratch, &mut out);
+        }
+        out
+    }
+
+    /// Normal-aligned frames: approach into the surface at `p` (against its normal `n`),
+    /// rotations about it.
+    fn normal_aligned(
+        &self,
+        p: &Point3<f32>,
+        n: &Vector3<f32>,
+        scratch: &mut Scratch,
+        out: &mut Sampled,
+    ) {
+        let x = -n;
+        let (u, v) = basis(&x);
+        for k in 0..self.rotations {
+            let theta = std::f32::consts::PI * k as f32 / self.rotations as f32;
+            let y = u * theta.cos() + v * theta.sin();
+            let rotation = frame(&x, &y);
+            let outcome = self.try_frame(
+                p,
+                &rotation,
+                &self.normal_aligned,
+                Source::NormalAligned,
+                scratch,
+            );
+            out.record(outcome, p, &rotation, self.keep);
+        }
+    }
+
+    /// Frames closing along the normal `n` of an upright face at `p`, approaching from above,
+    /// turned up to 45° either way about the closing axis: a thin wall or plate seen from one
+    /// face. Only thin spans are kept: on a thick object the far finger would sit in volume the
+    /// camera never saw.
+    fn along_normal(
+        &self,
+        p: &Point3<f32>,
+        n: &Vector3<f32>,
+        scratch: &mut Scratch,
+        out: &mut Sampled,
+    ) {
+        let along = self.rotations.div_ceil(2);
+        for k in 0..along {
+            let theta = std::f32::consts::FRAC_PI_2 * ((k as f32 + 0.5) / along as f32 - 0.5);
+            let Some(x) = approach_about(p, n, &(p + self.up), theta) else {
+                continue;
             };
-            // Normal-aligned: approach into the surface, rotations about it.
-            let x = -n;
-            let (u, v) = basis(&x);
-            for k in 0..rotations {
-                let theta = std::f32::consts::PI * k as f32 / rotations as f32;
-                let y = u * theta.cos() + v * theta.sin();
-                let rotation = frame(&x, &y);
-                let outcome = try_frame(
-                    scene,
-                    gripper,
-                    &p,
-                    &rotation,
-                    &placement,
-                    Source::NormalAligned,
-                    constraints,
-                    scratch,
-                );
-                out.record(outcome, &p, &rotation, keep);
-            }
-            // Closing along the normal of an upright face, approaching from above, turned up to
-            // 45° either way about the closing axis: a thin wall or plate seen from one face.
-            // Only thin spans are kept: on a thick object the far finger would sit in volume
-            // the camera never saw.
-            if n.dot(&up).abs() < UPRIGHT_FACE {
-                let along = rotations.div_ceil(2);
-                for k in 0..along {
-                    let theta =
-                        std::f32::consts::FRAC_PI_2 * ((k as f32 + 0.5) / along as f32 - 0.5);
-                    let Some(x) = approach_about(&p, &n, &(p + up), theta) else {
-                        continue;
-                    };
-                    let rotation = frame(&x, &n);
-                    let outcome = try_frame(
-                        scene,
-                        gripper,
-                        &p,
-                        &rotation,
-                        &antipodal,
-                        Source::AlongNormal,
-                        constraints,
-                        scratch,
-                    )
-                    .and_then(|c| {
-                        if c.width <= THIN_SPAN {
-                            Ok(c)
-                        } else {
-                            Err(Rejection::OutOfRange)
-                        }
-                    });
-                    out.record(outcome, &p, &rotation, keep);
-                }
-            }
-            // Antipodal: the farthest opposite point of the same object along −n in the cone.
-            if let Some(partner) = antipodal_partner(scene, gripper, &p, &n, label, cone_cos) {
-                let centre = Point3::from((p.coords + partner.coords) / 2.0);
-                let y = (partner - p).normalize();
-                for k in 0..rotations {
-                    let theta = std::f32::consts::PI * (k as f32 / rotations as f32 - 0.5);
-                    let Some(x) = approach_about(&centre, &y, camera_in_world, theta) else {
-                        continue;
-                    };
-                    let rotation = frame(&x, &y);
-                    let outcome = try_frame(
-                        scene,
-                        gripper,
-                        &centre,
-                        &rotation,
-                        &antipodal,
-                        Source::Antipodal,
-                        constraints,
-                        scratch,
-                    );
-                    out.record(outcome, &centre, &rotation, keep);
-                }
-            }
-            out
-        })
-        .collect::<Vec<_>>()
-        .into_iter()
-        .fold(Sampled::default(), Sampled::merge)
+            let rotation = frame(&x, n);
+            let outcome = self
+                .try_frame(p, &rotation, &self.across, Source::AlongNormal, scratch)
+                .and_then(|c| {
+                    if c.width <= THIN_SPAN {
+                        Ok(c)
+                    } else {
+                        Err(Rejection::OutOfRange)
+                    }
+                });
+            out.record(outcome, p, &rotation, self.keep);
+        }
+    }
+
+    /// Antipodal frames: closing along the line from `p` to its `partner`, centred between
+    /// them, approaches about that line starting from the camera's line of sight.
+    fn antipodal(
+        &self,
+        p: &Point3<f32>,
+        partner: &Point3<f32>,
+        scratch: &mut Scratch,
+        out: &mut Sampled,
+    ) {
+        let centre = Point3::from((p.coords + partner.coords) / 2.0);
+        let y = (partner - p).normalize();
+        for k in 0..self.rotations {
+            let theta = std::f32::consts::PI * (k as f32 / self.rotations as f32 - 0.5);
+            let Some(x) = approach_about(&centre, &y, self.camera_in_world, theta) else {
+                continue;
+            };
+            let rotation = frame(&x, &y);
+            let outcome =
+                self.try_frame(&centre, &rotation, &self.across, Source::Antipodal, scratch);
+            out.record(outcome, &centre, &rotation, self.keep);
+        }
+    }
+
+    /// One hand frame through the approach constraint, the table pre-check, the placement and
+    /// the workspace.
+    fn try_frame(
+        &self,
+        centre: &Point3<f32>,
+        rotation: &Rotation3<f32>,
+        placement: &PlacementParams,
+        source: Source,
+        scratch: &mut Scratch,
+    ) -> Result<Candidate, Rejection> {
+        let (scene, gripper) = (self.scene, self.gripper);
+        if !self.constraints.approach_ok(&(rotation * Vector3::x())) {
+            return Err(Rejection::Approach);
+        }
+        if candidate::table_blocks(scene, gripper, centre, rotation, &placement.tips) {
+            return Err(Rejection::Collided);
+        }
+        candidate::gather(scene, gripper, centre, rotation, &placement.tips, scratch);
+        candidate::place(scene, gripper, centre, rotation, placement, source, scratch)
+            .and_then(|c| workspace(c, self.constraints))
+    }
 }
 
 /// A face is upright (a wall) when its normal's component along the table's normal is below
@@ -308,29 +365,7 @@ fn approach_about(
     Some(reference * theta.cos() + side * theta.sin())
 }
 
-/// One hand frame through the approach constraint, the table pre-check and the placement.
-#[allow(clippy::too_many_arguments)]
-fn try_frame(
-    scene: &GraspScene,
-    gripper: &Gripper,
-    centre: &Point3<f32>,
-    rotation: &Rotation3<f32>,
-    placement: &PlacementParams,
-    source: Source,
-    constraints: &Constraints,
-    scratch: &mut Scratch,
-) -> Result<Candidate, Rejection> {
-    if !constraints.approach_ok(&(rotation * Vector3::x())) {
-        return Err(Rejection::Approach);
-    }
-    if candidate::table_blocks(scene, gripper, centre, rotation, &placement.tips) {
-        return Err(Rejection::Collided);
-    }
-    candidate::gather(scene, gripper, centre, rotation, &placement.tips, scratch);
-    candidate::place(scene, gripper, centre, rotation, placement, source, scratch)
-        .and_then(|c| workspace(c, constraints))
-}
-
+/// The candidate, or [`Rejection::Workspace`] when its grasp centre lies outside the workspace.
 fn workspace(candidate: Candidate, constraints: &Constraints) -> Result<Candidate, Rejection> {
     let centre = Point3::from(candidate.world_from_grasp.translation.vector);
     if constraints.workspace_ok(&centre) {
@@ -341,13 +376,14 @@ fn workspace(candidate: Candidate, constraints: &Constraints) -> Result<Candidat
 }
 
 /// The farthest point of the same object on the line through `p` along −`n` (within 3 mm of
-/// it), inside the gripper's opening, whose normal opposes `n` within the friction cone.
+/// it), inside the gripper's opening, whose normal opposes `n` within the friction cone. "The
+/// same object" is the same `label`: an unlabelled point pairs only with unlabelled points.
 fn antipodal_partner(
     scene: &GraspScene,
     gripper: &Gripper,
     p: &Point3<f32>,
     n: &Vector3<f32>,
-    label: u32,
+    label: Option<u32>,
     cone_cos: f32,
 ) -> Option<Point3<f32>> {
     let direction = -n;
@@ -384,6 +420,7 @@ fn antipodal_partner(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::constraints::ApproachCone;
 
     #[test]
     fn a_cube_yields_candidates_deterministically() {
@@ -399,13 +436,14 @@ mod tests {
         let b = sample(&scene, &gripper, &params, &Constraints::default(), &camera);
         assert!(!a.candidates.is_empty());
         assert_eq!(a.candidates, b.candidates);
+        let k = &a.counts;
         assert_eq!(
-            a.evaluated,
+            k.sampled,
             a.candidates.len() as u32
-                + a.collided
-                + a.empty
-                + a.out_of_range
-                + a.workspace_rejected
+                + k.collided
+                + k.empty
+                + k.out_of_range
+                + k.workspace_rejected
         );
         // Every candidate holds the 4 cm cube across it: straight (4 cm), askew (up to 4√2) or
         // across a corner (a shorter chord).
@@ -421,7 +459,10 @@ mod tests {
         let gripper = Gripper::franka_hand();
         let camera = Point3::new(0.3, 0.0, 0.5);
         let constraints = Constraints {
-            approach: Some((-Vector3::z(), 0.6)),
+            approach: Some(ApproachCone {
+                direction: -Vector3::z_axis(),
+                max_angle: 0.6,
+            }),
             workspace: None,
         };
         let params = SamplerParams {
@@ -443,11 +484,12 @@ mod tests {
         assert_eq!(plain.candidates, kept.candidates);
         assert!(plain.rejected.is_empty());
         let count = |why: Rejection| kept.rejected.iter().filter(|r| r.why == why).count() as u32;
-        assert_eq!(count(Rejection::Collided), kept.collided);
-        assert_eq!(count(Rejection::Empty), kept.empty);
-        assert_eq!(count(Rejection::OutOfRange), kept.out_of_range);
-        assert_eq!(count(Rejection::Approach), kept.approach_rejected);
-        assert!(kept.approach_rejected > 0);
+        assert_eq!(plain.counts, kept.counts);
+        assert_eq!(count(Rejection::Collided), kept.counts.collided);
+        assert_eq!(count(Rejection::Empty), kept.counts.empty);
+        assert_eq!(count(Rejection::OutOfRange), kept.counts.out_of_range);
+        assert_eq!(count(Rejection::Approach), kept.counts.approach_rejected);
+        assert!(kept.counts.approach_rejected > 0);
     }
 
     #[test]
@@ -455,7 +497,10 @@ mod tests {
         let scene = crate::candidate::tests::cube_scene();
         let gripper = Gripper::franka_hand();
         let constraints = Constraints {
-            approach: Some((-Vector3::z(), 0.3)),
+            approach: Some(ApproachCone {
+                direction: -Vector3::z_axis(),
+                max_angle: 0.3,
+            }),
             workspace: None,
         };
         let params = SamplerParams {
@@ -470,7 +515,7 @@ mod tests {
             &constraints,
             &Point3::new(0.3, 0.0, 0.5),
         );
-        assert!(s.approach_rejected > 0);
+        assert!(s.counts.approach_rejected > 0);
         assert!(!s.candidates.is_empty());
         for c in &s.candidates {
             let x = c.world_from_grasp.rotation * Vector3::x();

@@ -1,25 +1,10 @@
 //! The scene a planner works on: object points with normals and object labels, the table plane,
 //! and a kd-tree over the points for neighbourhood queries. All in the world frame.
 
+use graspd_geometry::Plane;
 use kiddo::SquaredEuclidean;
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use nalgebra::{Point3, Vector3};
-
-/// A plane n·p + d = 0 with unit normal n pointing up (away from the table's underside).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Plane {
-    /// Unit normal.
-    pub normal: Vector3<f32>,
-    /// Offset.
-    pub d: f32,
-}
-
-impl Plane {
-    /// Signed distance of a point (positive above).
-    pub fn distance(&self, p: &Point3<f32>) -> f32 {
-        self.normal.dot(&p.coords) + self.d
-    }
-}
 
 /// A segmented scene ready for grasp sampling.
 pub struct GraspScene {
@@ -27,9 +12,9 @@ pub struct GraspScene {
     pub points: Vec<Point3<f32>>,
     /// Unit outward normals, one per point.
     pub normals: Vec<Vector3<f32>>,
-    /// Object id per point.
-    pub labels: Vec<u32>,
-    /// The table, kept as an obstacle.
+    /// Object (cluster) id per point; `None` for a point in no object.
+    pub labels: Vec<Option<u32>>,
+    /// The table, kept as an obstacle; its normal points up, away from the table's underside.
     pub table: Option<Plane>,
     /// Indices of the points candidates are drawn from (a target object); `None`: all.
     pub sample_from: Option<Vec<u32>>,
@@ -51,21 +36,25 @@ pub enum SceneError {
     /// Points, normals and labels differ in length.
     #[error("scene: {points} points but {normals} normals and {labels} labels")]
     Lengths {
-        /// Points.
+        /// Length of `points`.
         points: usize,
-        /// Normals.
+        /// Length of `normals`.
         normals: usize,
-        /// Labels.
+        /// Length of `labels`.
         labels: usize,
     },
 }
 
 impl GraspScene {
-    /// A scene from object points, their normals and labels, and the table if any.
+    /// A scene from object points, their unit outward normals and object labels (`None`: in no
+    /// object, as perception's `Scene::labels` has them), and the table if any.
+    ///
+    /// # Errors
+    /// [`SceneError::Lengths`] when points, normals and labels differ in length.
     pub fn new(
         points: Vec<Point3<f32>>,
         normals: Vec<Vector3<f32>>,
-        labels: Vec<u32>,
+        labels: Vec<Option<u32>>,
         table: Option<Plane>,
     ) -> Result<Self, SceneError> {
         if points.len() != normals.len() || points.len() != labels.len() {
@@ -96,8 +85,8 @@ impl GraspScene {
         out.extend(found.iter().map(|n| n.item));
     }
 
-    /// The point and normal at an index.
-    pub fn point(&self, index: u32) -> Option<(Point3<f32>, Vector3<f32>, u32)> {
+    /// The point, its normal and its object label at an index; `None` past the end.
+    pub fn point(&self, index: u32) -> Option<(Point3<f32>, Vector3<f32>, Option<u32>)> {
         let i = index as usize;
         Some((
             *self.points.get(i)?,

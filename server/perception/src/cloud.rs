@@ -298,6 +298,34 @@ pub fn decode_point_cloud(xyz: &[u8], rgb: &[u8]) -> Result<CameraCloud, Percept
 pub fn deproject_depth(image: &DepthImage<'_>) -> Result<CameraCloud, PerceptionError> {
     let start = Instant::now();
     let k = &image.intrinsics;
+    let colours = check_depth_image(image)?;
+    let pixels = k.pixel_count();
+    let (points_in_camera, pixel_of_point) = deproject_pixels(image)?;
+    let rgb = colours.map(|c| {
+        pixel_of_point
+            .iter()
+            .map(|&p| c.get(p as usize).copied().unwrap_or_default())
+            .collect()
+    });
+    let invalid_points = pixels - points_in_camera.len();
+    Ok(CameraCloud {
+        points_in_camera,
+        rgb,
+        pixels: Some(PixelMap {
+            width: k.width,
+            height: k.height,
+            pixel_of_point,
+        }),
+        input_points: pixels,
+        invalid_points,
+        decode_time: start.elapsed(),
+    })
+}
+
+/// Checks a depth image's intrinsics and that its pixel data and colours (if any) have the
+/// image's size; returns the colours, one r, g, b triple a pixel.
+fn check_depth_image<'a>(image: &DepthImage<'a>) -> Result<Option<&'a [[u8; 3]]>, PerceptionError> {
+    let k = &image.intrinsics;
     k.validate()?;
     let pixels = k.pixel_count();
     too_many("depth_image.data", pixels)?;
@@ -310,20 +338,31 @@ pub fn deproject_depth(image: &DepthImage<'_>) -> Result<CameraCloud, Perception
             reason: format!("{} × {} pixels × {bpp} bytes", k.width, k.height),
         });
     }
-    let colours = if image.rgb.is_empty() {
-        None
-    } else {
-        let (c, rest) = image.rgb.as_chunks::<3>();
-        if !rest.is_empty() || c.len() != pixels {
-            return Err(PerceptionError::LengthMismatch {
-                field: "depth_image.rgb",
-                expected: pixels * 3,
-                actual: image.rgb.len(),
-                reason: format!("{} × {} pixels × 3 bytes, or empty", k.width, k.height),
-            });
-        }
-        Some(c)
-    };
+    if image.rgb.is_empty() {
+        return Ok(None);
+    }
+    let (c, rest) = image.rgb.as_chunks::<3>();
+    if !rest.is_empty() || c.len() != pixels {
+        return Err(PerceptionError::LengthMismatch {
+            field: "depth_image.rgb",
+            expected: pixels * 3,
+            actual: image.rgb.len(),
+            reason: format!("{} × {} pixels × 3 bytes, or empty", k.width, k.height),
+        });
+    }
+    Ok(Some(c))
+}
+
+/// Deprojects every pixel with depth of a checked image, row by row: the camera-frame points
+/// and, for each, its pixel (`row × width + column`).
+///
+/// # Errors
+/// A uint16 `depth_scale` that is not finite and positive (`depth_image.depth_scale`).
+fn deproject_pixels(
+    image: &DepthImage<'_>,
+) -> Result<(Vec<Point3<f32>>, Vec<u32>), PerceptionError> {
+    let k = &image.intrinsics;
+    let pixels = k.pixel_count();
     let width = k.width as usize;
     // Per-column and per-row ray slopes, so each pixel costs two multiplies.
     let slope_x: Vec<f32> = (0..k.width)
@@ -372,25 +411,7 @@ pub fn deproject_depth(image: &DepthImage<'_>) -> Result<CameraCloud, Perception
             }
         }
     }
-    let rgb = colours.map(|c| {
-        pixel_of_point
-            .iter()
-            .map(|&p| c.get(p as usize).copied().unwrap_or_default())
-            .collect()
-    });
-    let invalid_points = pixels - points_in_camera.len();
-    Ok(CameraCloud {
-        points_in_camera,
-        rgb,
-        pixels: Some(PixelMap {
-            width: k.width,
-            height: k.height,
-            pixel_of_point,
-        }),
-        input_points: pixels,
-        invalid_points,
-        decode_time: start.elapsed(),
-    })
+    Ok((points_in_camera, pixel_of_point))
 }
 
 /// Deprojects one image row of depths (metres), keeping the valid ones.

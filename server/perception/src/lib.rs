@@ -3,8 +3,10 @@
 //! The flow: decode ([`decode_point_cloud`], [`deproject_depth`]) into a [`CameraCloud`], then
 //! [`perceive`]: transform to the world frame → crop to the workspace → voxel downsample →
 //! table plane (seeded RANSAC) → statistical outliers off the table → normals (kNN PCA, facing
-//! the camera) → Euclidean clusters. Each stage is also a public function over plain point slices, and the
-//! [`Scene`] carries kd-trees for the collision checker's box and radius queries.
+//! the camera) → Euclidean clusters. Each stage after the crop is also a public function over
+//! plain point slices, and the [`Scene`] carries kd-trees for the collision checker's box and
+//! radius queries. The box and plane types, [`Aabb`] and [`Plane`], are `graspd_geometry`'s,
+//! re-exported (the grasp planner uses the same ones).
 //!
 //! Conventions: metres, radians, right-handed; the camera frame is the optical frame (x right,
 //! y down, z forward). This crate knows nothing of gRPC: the rpc layer converts protobuf into
@@ -28,7 +30,6 @@
 
 mod cloud;
 mod error;
-mod geometry;
 mod normals;
 mod outliers;
 mod pipeline;
@@ -43,7 +44,7 @@ pub use cloud::{
     MAX_INPUT_POINTS, PixelMap, decode_point_cloud, deproject_depth,
 };
 pub use error::PerceptionError;
-pub use geometry::{Aabb, Plane};
+pub use graspd_geometry::{Aabb, Plane};
 pub use normals::{Normals, estimate_normals};
 pub use outliers::statistical_inliers;
 pub use pipeline::{
@@ -52,4 +53,4 @@ pub use pipeline::{
 pub use plane::{PlaneFit, RansacParams, fit_plane};
 pub use segment::{Cluster, Clustering, euclidean_clusters};
 pub use spatial::{Neighbour, Neighbourhoods, PointIndex};
-pub use voxel::{NO_VOXEL, VoxelCloud, voxel_downsample};
+pub use voxel::{VoxelCloud, voxel_downsample};

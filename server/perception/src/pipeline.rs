@@ -10,17 +10,17 @@
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
+use graspd_geometry::{Aabb, Plane};
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 
 use crate::cloud::{CameraCloud, PixelMap};
 use crate::error::PerceptionError;
-use crate::geometry::{Aabb, Plane};
 use crate::normals::estimate_normals;
 use crate::outliers::statistical_inliers;
 use crate::plane::{RansacParams, fit_plane};
 use crate::segment::{Cluster, euclidean_clusters};
 use crate::spatial::{Neighbourhoods, PointIndex};
-use crate::voxel::{NO_VOXEL, voxel_downsample};
+use crate::voxel::voxel_downsample;
 
 /// Perception tuning. [`Default`] gives the server defaults; the rpc layer replaces each zero
 /// of the protobuf `PerceptionParams` by the default here.
@@ -182,8 +182,9 @@ struct Provenance {
     input_of_kept: Vec<u32>,
     /// For each cropped point, its voxel.
     voxel_of_kept: Vec<u32>,
-    /// For each voxel, its index in the object points ([`NO_VOXEL`]: outlier or table).
-    object_of_voxel: Vec<u32>,
+    /// For each voxel, its index in the object points (`None`: an outlier, on or beyond the
+    /// table).
+    object_of_voxel: Vec<Option<u32>>,
 }
 
 /// A perceived scene, world frame: object points with normals and cluster labels, the table, the
@@ -389,7 +390,7 @@ impl Scene {
                 .and_then(|&px| mask.data.get(px as usize))
                 .is_some_and(|&m| m != 0);
             if hit
-                && let Some(&o) = p.object_of_voxel.get(voxel as usize)
+                && let Some(&Some(o)) = p.object_of_voxel.get(voxel as usize)
                 && let Some(s) = selected.get_mut(o as usize)
             {
                 *s = true;
@@ -404,7 +405,9 @@ impl Scene {
     }
 }
 
-/// Runs the pipeline on camera-frame points.
+/// Runs the pipeline on camera-frame points: crop to the workspace in the world frame, voxelise,
+/// split off the table, remove statistical outliers among the rest, estimate normals and cluster
+/// objects, timing each stage.
 ///
 /// `world_from_camera` places the camera in the world; `workspace_in_world`, when given, keeps
 /// only the points inside it. The same input, pose, workspace and parameters (seed included)
@@ -420,7 +423,87 @@ pub fn perceive(
     params: &PerceptionParams,
 ) -> Result<Scene, PerceptionError> {
     params.validate()?;
-    let pose_finite = world_from_camera
+    check_pose(world_from_camera)?;
+    let mut counts = PerceptionCounts {
+        input_points: cloud.input_points,
+        invalid_points: cloud.invalid_points,
+        ..PerceptionCounts::default()
+    };
+    let world_from_camera = world_from_camera.cast::<f32>();
+    let camera_in_world = Point3::from(world_from_camera.translation.vector);
+    let mut laps = Laps::start(cloud.decode_time);
+
+    let cropped = crop(
+        &cloud.points_in_camera,
+        &world_from_camera,
+        workspace_in_world,
+    );
+    counts.workspace_points = cropped.points_in_world.len();
+    laps.lap("crop");
+
+    let voxels = voxel_downsample(
+        &cropped.points_in_world,
+        params.voxel_size,
+        "points_in_world",
+    )?;
+    drop(cropped.points_in_world);
+    counts.voxel_points = voxels.points.len();
+    laps.lap("voxel");
+
+    let split = split_table(&voxels.points, params, &camera_in_world);
+    counts.table_points = split.on_table;
+    counts.below_table_points = split.below_table;
+    laps.lap("plane");
+
+    let objects = remove_outliers(&split, voxels.points.len(), params);
+    counts.outlier_points = objects.outliers;
+    counts.object_points = objects.points.len();
+    laps.lap("outliers");
+
+    let normals = estimate_normals(
+        &objects.points,
+        &objects.hoods,
+        params.normal_neighbours,
+        &camera_in_world,
+    );
+    laps.lap("normals");
+
+    let clustering = euclidean_clusters(
+        &objects.points,
+        &objects.hoods,
+        params.cluster_tolerance,
+        params.min_cluster_points,
+    );
+    counts.objects = clustering.clusters.len();
+    counts.unclustered_points = clustering.labels.iter().filter(|l| l.is_none()).count();
+    let object_index = PointIndex::new(&objects.points);
+    laps.lap("clusters");
+
+    Ok(Scene {
+        points: objects.points,
+        normals: normals.normals,
+        curvatures: normals.curvatures,
+        labels: clustering.labels,
+        clusters: clustering.clusters,
+        table: split.table,
+        table_points: split.table_points,
+        camera_in_world,
+        timings: laps.timings,
+        counts,
+        object_index,
+        scene_index: OnceLock::new(),
+        provenance: Provenance {
+            pixels: cloud.pixels,
+            input_of_kept: cropped.input_of_kept,
+            voxel_of_kept: voxels.voxel_of_point,
+            object_of_voxel: objects.object_of_voxel,
+        },
+    })
+}
+
+/// Refuses a camera pose with a non-finite translation or rotation.
+fn check_pose(world_from_camera: &Isometry3<f64>) -> Result<(), PerceptionError> {
+    let finite = world_from_camera
         .translation
         .vector
         .iter()
@@ -430,53 +513,101 @@ pub fn perceive(
             .coords
             .iter()
             .all(|v| v.is_finite());
-    if !pose_finite {
-        return Err(PerceptionError::InvalidValue {
+    if finite {
+        Ok(())
+    } else {
+        Err(PerceptionError::InvalidValue {
             field: "world_from_camera",
             value: f64::NAN,
             expected: "a finite pose",
-        });
+        })
     }
-    let mut timings = Vec::with_capacity(7);
-    if cloud.decode_time > Duration::ZERO {
-        timings.push(("decode", cloud.decode_time));
-    }
-    let mut counts = PerceptionCounts {
-        input_points: cloud.input_points,
-        invalid_points: cloud.invalid_points,
-        ..PerceptionCounts::default()
-    };
-    let world_from_camera = world_from_camera.cast::<f32>();
-    let camera_in_world = Point3::from(world_from_camera.translation.vector);
+}
 
-    // Crop: transform every point once, keep those inside the workspace.
-    let mut clock = Instant::now();
-    let mut lap = |name: &'static str, timings: &mut Vec<_>| {
+/// Stage timings: each lap is the time since the previous lap (the first since the start),
+/// after the input's decode time when it has one.
+struct Laps {
+    clock: Instant,
+    timings: Vec<(&'static str, Duration)>,
+}
+
+impl Laps {
+    /// Starts the clock; a non-zero `decode_time` is the first stage, `decode`.
+    fn start(decode_time: Duration) -> Self {
+        let mut timings = Vec::with_capacity(7);
+        if decode_time > Duration::ZERO {
+            timings.push(("decode", decode_time));
+        }
+        Self {
+            clock: Instant::now(),
+            timings,
+        }
+    }
+
+    /// Ends stage `name` now.
+    fn lap(&mut self, name: &'static str) {
         let now = Instant::now();
-        timings.push((name, now - clock));
-        clock = now;
-    };
+        self.timings.push((name, now - self.clock));
+        self.clock = now;
+    }
+}
+
+/// The points a crop kept.
+struct Cropped {
+    /// Kept points, world frame, in input order.
+    points_in_world: Vec<Point3<f32>>,
+    /// For each kept point, its index in the input cloud.
+    input_of_kept: Vec<u32>,
+}
+
+/// Transforms every camera-frame point into the world once and keeps those inside the
+/// workspace (all of them without one).
+fn crop(
+    points_in_camera: &[Point3<f32>],
+    world_from_camera: &Isometry3<f32>,
+    workspace_in_world: Option<&Aabb>,
+) -> Cropped {
     let rotation = world_from_camera.rotation.to_rotation_matrix().into_inner();
     let translation = world_from_camera.translation.vector;
-    let mut points_in_world = Vec::with_capacity(cloud.points_in_camera.len());
-    let mut input_of_kept = Vec::with_capacity(cloud.points_in_camera.len());
-    for (i, p) in cloud.points_in_camera.iter().enumerate() {
+    let mut points_in_world = Vec::with_capacity(points_in_camera.len());
+    let mut input_of_kept = Vec::with_capacity(points_in_camera.len());
+    for (i, p) in points_in_camera.iter().enumerate() {
         let q = Point3::from(rotation * p.coords + translation);
         if workspace_in_world.is_none_or(|w| w.contains(&q)) {
             points_in_world.push(q);
             input_of_kept.push(i as u32);
         }
     }
-    counts.workspace_points = points_in_world.len();
-    lap("crop", &mut timings);
+    Cropped {
+        points_in_world,
+        input_of_kept,
+    }
+}
 
-    // Voxel grid.
-    let voxels = voxel_downsample(&points_in_world, params.voxel_size, "points_in_world")?;
-    drop(points_in_world);
-    counts.voxel_points = voxels.points.len();
-    lap("voxel", &mut timings);
+/// The voxel cloud split by the table plane.
+struct TableSplit {
+    /// The table, when RANSAC found one.
+    table: Option<Plane>,
+    /// Voxel points neither on the table nor beyond it, in voxel order.
+    rest: Vec<Point3<f32>>,
+    /// For each point of `rest`, its voxel.
+    voxel_of_rest: Vec<u32>,
+    /// The table's inliers and the points beyond it, in voxel order.
+    table_points: Vec<Point3<f32>>,
+    /// Voxel points on the table plane.
+    on_table: usize,
+    /// Voxel points beyond the table (more than `plane_distance` on the side away from the
+    /// camera).
+    below_table: usize,
+}
 
-    // Table plane, on the whole voxel cloud (RANSAC is robust to the outliers still in it).
+/// Finds the table plane on the whole voxel cloud (seeded RANSAC is robust to the outliers
+/// still in it) and splits the voxels into table, beyond the table, and the rest.
+fn split_table(
+    voxels: &[Point3<f32>],
+    params: &PerceptionParams,
+    camera_in_world: &Point3<f32>,
+) -> TableSplit {
     let ransac = RansacParams {
         distance: params.plane_distance,
         iterations: params.plane_iterations,
@@ -486,32 +617,58 @@ pub fn perceive(
         seed: params.seed,
         ..RansacParams::default()
     };
-    let fit = fit_plane(&voxels.points, &ransac, &camera_in_world);
+    let fit = fit_plane(voxels, &ransac, camera_in_world);
     let table = fit.as_ref().map(|f| f.plane);
-    let mut rest = Vec::new();
-    let mut voxel_of_rest = Vec::new();
-    let mut table_points = Vec::new();
-    for (v, p) in voxels.points.iter().enumerate() {
+    let mut split = TableSplit {
+        table,
+        rest: Vec::new(),
+        voxel_of_rest: Vec::new(),
+        table_points: Vec::new(),
+        on_table: 0,
+        below_table: 0,
+    };
+    for (v, p) in voxels.iter().enumerate() {
         let on_table = fit
             .as_ref()
             .is_some_and(|f| f.inliers.get(v).copied().unwrap_or(false));
         if on_table {
-            counts.table_points += 1;
-            table_points.push(*p);
+            split.on_table += 1;
+            split.table_points.push(*p);
         } else if table.is_some_and(|t| t.signed_distance(p) < -params.plane_distance) {
-            counts.below_table_points += 1;
-            table_points.push(*p);
+            split.below_table += 1;
+            split.table_points.push(*p);
         } else {
-            rest.push(*p);
-            voxel_of_rest.push(v as u32);
+            split.rest.push(*p);
+            split.voxel_of_rest.push(v as u32);
         }
     }
-    lap("plane", &mut timings);
+    split
+}
 
-    // One radius search serves outliers, normals and clusters: wide enough for the clustering
-    // tolerance and for `k` neighbours on a surface sampled at the voxel size.
+/// The object points: what is left once the statistical outliers are gone.
+struct ObjectPoints {
+    /// The points kept, in the order of the input.
+    points: Vec<Point3<f32>>,
+    /// Their neighbourhoods, renumbered to `points`.
+    hoods: Neighbourhoods,
+    /// For each voxel, its index in `points` (`None`: not an object point).
+    object_of_voxel: Vec<Option<u32>>,
+    /// Points removed as outliers.
+    outliers: usize,
+}
+
+/// Gathers one radius neighbourhood per point off the table, wide enough for the clustering
+/// tolerance and for `k` neighbours on a surface sampled at the voxel size (it serves outliers,
+/// normals and clusters), and drops the statistical outliers (unless
+/// `outlier_neighbours` is 0) from the points off the table, out of `voxel_count` voxels.
+fn remove_outliers(
+    split: &TableSplit,
+    voxel_count: usize,
+    params: &PerceptionParams,
+) -> ObjectPoints {
+    let (rest, voxel_of_rest) = (&split.rest, &split.voxel_of_rest);
     let radius = params.cluster_tolerance.max(2.5 * params.voxel_size);
-    let hoods = Neighbourhoods::within_radius(&rest, &PointIndex::new(&rest), radius);
+    let hoods = Neighbourhoods::within_radius(rest, &PointIndex::new(rest), radius);
     let keep = if params.outlier_neighbours == 0 {
         vec![true; rest.len()]
     } else {
@@ -519,56 +676,24 @@ pub fn perceive(
     };
     let hoods = hoods.retain(&keep);
     let mut points = Vec::with_capacity(rest.len());
-    let mut object_of_voxel = vec![NO_VOXEL; voxels.points.len()];
-    for ((p, &v), &k) in rest.iter().zip(&voxel_of_rest).zip(&keep) {
+    let mut object_of_voxel = vec![None; voxel_count];
+    let mut outliers = 0;
+    for ((p, &v), &k) in rest.iter().zip(voxel_of_rest).zip(&keep) {
         if k {
             if let Some(o) = object_of_voxel.get_mut(v as usize) {
-                *o = points.len() as u32;
+                *o = Some(points.len() as u32);
             }
             points.push(*p);
         } else {
-            counts.outlier_points += 1;
+            outliers += 1;
         }
     }
-    counts.object_points = points.len();
-    lap("outliers", &mut timings);
-
-    // Normals over the object points.
-    let normals = estimate_normals(&points, &hoods, params.normal_neighbours, &camera_in_world);
-    lap("normals", &mut timings);
-
-    // Objects.
-    let clustering = euclidean_clusters(
-        &points,
-        &hoods,
-        params.cluster_tolerance,
-        params.min_cluster_points,
-    );
-    counts.objects = clustering.clusters.len();
-    counts.unclustered_points = clustering.labels.iter().filter(|l| l.is_none()).count();
-    let object_index = PointIndex::new(&points);
-    lap("clusters", &mut timings);
-
-    Ok(Scene {
+    ObjectPoints {
         points,
-        normals: normals.normals,
-        curvatures: normals.curvatures,
-        labels: clustering.labels,
-        clusters: clustering.clusters,
-        table,
-        table_points,
-        camera_in_world,
-        timings,
-        counts,
-        object_index,
-        scene_index: OnceLock::new(),
-        provenance: Provenance {
-            pixels: cloud.pixels,
-            input_of_kept,
-            voxel_of_kept: voxels.voxel_of_point,
-            object_of_voxel,
-        },
-    })
+        hoods,
+        object_of_voxel,
+        outliers,
+    }
 }
 
 #[cfg(test)]

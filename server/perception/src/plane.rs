@@ -2,12 +2,11 @@
 //! an "up" direction, scored on a fixed random subset and refined by least squares over all its
 //! inliers.
 
+use graspd_geometry::Plane;
 use nalgebra::{Matrix3, Point3, Unit, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-
-use crate::geometry::Plane;
 
 /// RANSAC tuning.
 #[derive(Debug, Clone, PartialEq)]
@@ -77,27 +76,77 @@ pub fn fit_plane(
             .filter_map(|_| points.get(rng.random_range(0..n)).copied())
             .collect()
     };
-    let min_cos = if params.max_tilt >= std::f32::consts::FRAC_PI_2 {
-        -1.0
-    } else {
-        params.max_tilt.cos()
-    };
-    let tilt_ok = |normal: &Vector3<f32>| normal.dot(&params.up).abs() >= min_cos;
+    let tilt = TiltLimit::new(params);
+    let best = best_hypothesis(points, &sample, params, &tilt, &mut rng)?;
+    let mut plane = refine(points, best, params, &tilt);
+    let side = plane.signed_distance(viewpoint);
+    if side < 0.0 || (side == 0.0 && plane.normal.dot(&params.up) < 0.0) {
+        plane = plane.flipped();
+    }
+    let inliers: Vec<bool> = points
+        .par_iter()
+        .with_min_len(16_384)
+        .map(|p| plane.signed_distance(p).abs() <= params.distance)
+        .collect();
+    let inlier_count = inliers.iter().filter(|&&i| i).count();
+    (inlier_count >= params.min_inliers.max(3)).then_some(PlaneFit {
+        plane,
+        inliers,
+        inlier_count,
+    })
+}
 
+/// The planes [`RansacParams::max_tilt`] allows: those whose normal lies within the tilt of
+/// `up`, either way.
+struct TiltLimit<'a> {
+    up: &'a Unit<Vector3<f32>>,
+    /// Cosine of the largest tilt (−1: any plane).
+    min_cos: f32,
+}
+
+impl<'a> TiltLimit<'a> {
+    fn new(params: &'a RansacParams) -> Self {
+        let min_cos = if params.max_tilt >= std::f32::consts::FRAC_PI_2 {
+            -1.0
+        } else {
+            params.max_tilt.cos()
+        };
+        Self {
+            up: &params.up,
+            min_cos,
+        }
+    }
+
+    /// Whether a plane with this normal is allowed.
+    fn allows(&self, normal: &Vector3<f32>) -> bool {
+        normal.dot(self.up).abs() >= self.min_cos
+    }
+}
+
+/// The RANSAC loop: planes through three points drawn from `points`, scored by their inliers
+/// among `sample`; the best allowed one, or `None` when none was. Draws stop early once a
+/// better plane is unlikely (99.9 % confidence for the best inlier ratio so far; at least 10).
+fn best_hypothesis(
+    points: &[Point3<f32>],
+    sample: &[Point3<f32>],
+    params: &RansacParams,
+    tilt: &TiltLimit<'_>,
+    rng: &mut ChaCha8Rng,
+) -> Option<Plane> {
+    let n = points.len();
     let mut best: Option<(usize, Plane)> = None;
-    // Stop once a better plane is unlikely (99.9 % confidence for the best inlier ratio so far).
     let mut needed = params.iterations;
     let mut drawn = 0;
     while drawn < needed.min(params.iterations) {
         drawn += 1;
         let pick = |rng: &mut ChaCha8Rng| points.get(rng.random_range(0..n)).copied();
-        let (Some(a), Some(b), Some(c)) = (pick(&mut rng), pick(&mut rng), pick(&mut rng)) else {
+        let (Some(a), Some(b), Some(c)) = (pick(rng), pick(rng), pick(rng)) else {
             continue;
         };
         let Some(normal) = Unit::try_new((b - a).cross(&(c - a)), 1e-12) else {
             continue;
         };
-        if !tilt_ok(&normal) {
+        if !tilt.allows(&normal) {
             continue;
         }
         let plane = Plane::from_point_normal(&a, normal);
@@ -116,35 +165,30 @@ pub fn fit_plane(
             }
         }
     }
-    let (_, mut plane) = best?;
-    // Least-squares refinement over the inliers (at most ~16k of them, evenly strided), twice:
-    // the second pass sees the refined set.
-    let stride = n.div_ceil(16_384).max(1);
+    best.map(|(_, plane)| plane)
+}
+
+/// Least-squares refinement of `plane` over its inliers (at most ~16k of them, evenly
+/// strided), twice: the second pass sees the refined set. A refinement the tilt limit refuses
+/// (or one over too few inliers) stops it.
+fn refine(
+    points: &[Point3<f32>],
+    mut plane: Plane,
+    params: &RansacParams,
+    tilt: &TiltLimit<'_>,
+) -> Plane {
+    let stride = points.len().div_ceil(16_384).max(1);
     for _ in 0..2 {
         let inliers = points
             .iter()
             .step_by(stride)
             .filter(|p| plane.signed_distance(p).abs() <= params.distance);
         match least_squares_plane(inliers) {
-            Some(refined) if tilt_ok(&refined.normal) => plane = refined,
+            Some(refined) if tilt.allows(&refined.normal) => plane = refined,
             _ => break,
         }
     }
-    let side = plane.signed_distance(viewpoint);
-    if side < 0.0 || (side == 0.0 && plane.normal.dot(&params.up) < 0.0) {
-        plane = plane.flipped();
-    }
-    let inliers: Vec<bool> = points
-        .par_iter()
-        .with_min_len(16_384)
-        .map(|p| plane.signed_distance(p).abs() <= params.distance)
-        .collect();
-    let inlier_count = inliers.iter().filter(|&&i| i).count();
-    (inlier_count >= params.min_inliers.max(3)).then_some(PlaneFit {
-        plane,
-        inliers,
-        inlier_count,
-    })
+    plane
 }
 
 /// The least-squares plane through `points` (smallest principal axis of their covariance).

@@ -3,9 +3,9 @@
 
 use std::collections::VecDeque;
 
+use graspd_geometry::Aabb;
 use nalgebra::{Point3, Vector3};
 
-use crate::geometry::Aabb;
 use crate::spatial::Neighbourhoods;
 
 /// One segmented object.
@@ -52,12 +52,24 @@ pub fn euclidean_clusters(
     tolerance: f32,
     min_points: usize,
 ) -> Clustering {
+    let components = connected_components(points.len(), neighbourhoods, tolerance);
+    rank_components(points, components, min_points)
+}
+
+/// The connected components of `count` points under `tolerance`, each as its members in the
+/// order a breadth-first walk from its smallest index reached them; components come in the
+/// order of their smallest index.
+fn connected_components(
+    count: usize,
+    neighbourhoods: &Neighbourhoods,
+    tolerance: f32,
+) -> Vec<Vec<u32>> {
     const UNSEEN: u32 = u32::MAX;
     let tolerance_squared = tolerance * tolerance;
-    let mut component = vec![UNSEEN; points.len()];
+    let mut component = vec![UNSEEN; count];
     let mut components: Vec<Vec<u32>> = Vec::new();
     let mut queue = VecDeque::new();
-    for seed in 0..points.len() {
+    for seed in 0..count {
         if component.get(seed).is_none_or(|&c| c != UNSEEN) {
             continue;
         }
@@ -85,7 +97,17 @@ pub fn euclidean_clusters(
         }
         components.push(members);
     }
-    // Largest first; ties by smallest member (components were seeded in index order).
+    components
+}
+
+/// The components with at least `min_points` members as clusters, largest first (ties: the
+/// one seeded first, i.e. with the smallest member), with ids by that rank, their centroids and
+/// boxes, and the label of every point.
+fn rank_components(
+    points: &[Point3<f32>],
+    mut components: Vec<Vec<u32>>,
+    min_points: usize,
+) -> Clustering {
     let mut order: Vec<usize> = (0..components.len())
         .filter(|&c| {
             components

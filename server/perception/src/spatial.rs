@@ -4,11 +4,10 @@
 
 use std::num::NonZero;
 
+use graspd_geometry::Aabb;
 use kiddo::SquaredEuclidean;
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use nalgebra::Point3;
-
-use crate::geometry::Aabb;
 
 type Tree = ImmutableKdTree<f32, u32, 3, 32>;
 

@@ -252,102 +252,140 @@ fn circle_entry(o: [f64; 2], d: [f64; 2], radius: f64) -> Option<f64> {
     (disc >= 0.0).then(|| (-b - disc.sqrt()) / a)
 }
 
+/// Rays closer than this to parallel with a face count as parallel, and hits nearer than this
+/// to the ray's start are ignored.
+const EPS: f64 = 1e-9;
+
+/// The ray parameter `t` of the nearest hit of `o + t·d` (t > 0) on the primitive's surface.
 fn intersect(p: &Primitive, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
-    const EPS: f64 = 1e-9;
     match p {
-        Primitive::Box { min, max } => {
-            let mut t0 = 0.0f64;
-            let mut t1 = f64::INFINITY;
-            for a in 0..3 {
-                let (oa, da, lo, hi) = (o[a], d[a], min[a], max[a]);
-                if da.abs() < EPS {
-                    if oa < lo || oa > hi {
-                        return None;
-                    }
-                } else {
-                    let (mut ta, mut tb) = ((lo - oa) / da, (hi - oa) / da);
-                    if ta > tb {
-                        std::mem::swap(&mut ta, &mut tb);
-                    }
-                    t0 = t0.max(ta);
-                    t1 = t1.min(tb);
-                    if t0 > t1 {
-                        return None;
-                    }
-                }
-            }
-            (t0 > EPS).then_some(t0)
-        }
-        Primitive::Sphere { centre, radius } => {
-            let oc = o - centre;
-            let a = d.norm_squared();
-            let b = oc.dot(d);
-            let c = oc.norm_squared() - radius * radius;
-            let disc = b * b - a * c;
-            if disc < 0.0 {
-                return None;
-            }
-            let t = (-b - disc.sqrt()) / a;
-            (t > EPS).then_some(t)
-        }
+        Primitive::Box { min, max } => intersect_box(min, max, o, d),
+        Primitive::Sphere { centre, radius } => intersect_sphere(centre, *radius, o, d),
         Primitive::Cylinder {
             base,
             radius,
             height,
-        } => {
-            let top = base.z + height;
-            let mut best: Option<f64> = None;
-            let mut take = |t: f64| {
-                if t > EPS && best.is_none_or(|b| t < b) {
-                    best = Some(t);
-                }
-            };
-            // Side.
-            if let Some(t) = circle_entry([o.x - base.x, o.y - base.y], [d.x, d.y], *radius) {
-                let z = o.z + t * d.z;
-                if z >= base.z && z <= top {
-                    take(t);
-                }
-            }
-            // Top cap.
-            if d.z.abs() > EPS {
-                let t = (top - o.z) / d.z;
-                let (x, y) = (o.x + t * d.x - base.x, o.y + t * d.y - base.y);
-                if x * x + y * y <= radius * radius {
-                    take(t);
-                }
-            }
-            best
-        }
+        } => intersect_cylinder(base, *radius, *height, o, d),
         Primitive::LyingCylinder {
             centre,
             radius,
             length,
-        } => {
-            let half = length / 2.0;
-            let mut best: Option<f64> = None;
-            let mut take = |t: f64| {
-                if t > EPS && best.is_none_or(|b| t < b) {
-                    best = Some(t);
-                }
-            };
-            // Side: the circle in the y–z plane.
-            if let Some(t) = circle_entry([o.y - centre.y, o.z - centre.z], [d.y, d.z], *radius)
-                && (o.x + t * d.x - centre.x).abs() <= half
-            {
-                take(t);
+        } => intersect_lying_cylinder(centre, *radius, *length, o, d),
+    }
+}
+
+/// An axis-aligned box, by the slab method.
+fn intersect_box(
+    min: &Point3<f64>,
+    max: &Point3<f64>,
+    o: &Point3<f64>,
+    d: &Vector3<f64>,
+) -> Option<f64> {
+    let mut t0 = 0.0f64;
+    let mut t1 = f64::INFINITY;
+    for a in 0..3 {
+        let (oa, da, lo, hi) = (o[a], d[a], min[a], max[a]);
+        if da.abs() < EPS {
+            if oa < lo || oa > hi {
+                return None;
             }
-            // End caps.
-            if d.x.abs() > EPS {
-                for end in [centre.x - half, centre.x + half] {
-                    let t = (end - o.x) / d.x;
-                    let (y, z) = (o.y + t * d.y - centre.y, o.z + t * d.z - centre.z);
-                    if y * y + z * z <= radius * radius {
-                        take(t);
-                    }
-                }
+        } else {
+            let (mut ta, mut tb) = ((lo - oa) / da, (hi - oa) / da);
+            if ta > tb {
+                std::mem::swap(&mut ta, &mut tb);
             }
-            best
+            t0 = t0.max(ta);
+            t1 = t1.min(tb);
+            if t0 > t1 {
+                return None;
+            }
         }
     }
+    (t0 > EPS).then_some(t0)
+}
+
+/// A sphere: the nearer root of the quadratic.
+fn intersect_sphere(
+    centre: &Point3<f64>,
+    radius: f64,
+    o: &Point3<f64>,
+    d: &Vector3<f64>,
+) -> Option<f64> {
+    let oc = o - centre;
+    let a = d.norm_squared();
+    let b = oc.dot(d);
+    let c = oc.norm_squared() - radius * radius;
+    let disc = b * b - a * c;
+    if disc < 0.0 {
+        return None;
+    }
+    let t = (-b - disc.sqrt()) / a;
+    (t > EPS).then_some(t)
+}
+
+/// A standing cylinder: its side and its top cap (the bottom lies on the table).
+fn intersect_cylinder(
+    base: &Point3<f64>,
+    radius: f64,
+    height: f64,
+    o: &Point3<f64>,
+    d: &Vector3<f64>,
+) -> Option<f64> {
+    let top = base.z + height;
+    let mut best: Option<f64> = None;
+    let mut take = |t: f64| {
+        if t > EPS && best.is_none_or(|b| t < b) {
+            best = Some(t);
+        }
+    };
+    // Side.
+    if let Some(t) = circle_entry([o.x - base.x, o.y - base.y], [d.x, d.y], radius) {
+        let z = o.z + t * d.z;
+        if z >= base.z && z <= top {
+            take(t);
+        }
+    }
+    // Top cap.
+    if d.z.abs() > EPS {
+        let t = (top - o.z) / d.z;
+        let (x, y) = (o.x + t * d.x - base.x, o.y + t * d.y - base.y);
+        if x * x + y * y <= radius * radius {
+            take(t);
+        }
+    }
+    best
+}
+
+/// A cylinder lying along world x: its side and both end caps.
+fn intersect_lying_cylinder(
+    centre: &Point3<f64>,
+    radius: f64,
+    length: f64,
+    o: &Point3<f64>,
+    d: &Vector3<f64>,
+) -> Option<f64> {
+    let half = length / 2.0;
+    let mut best: Option<f64> = None;
+    let mut take = |t: f64| {
+        if t > EPS && best.is_none_or(|b| t < b) {
+            best = Some(t);
+        }
+    };
+    // Side: the circle in the y–z plane.
+    if let Some(t) = circle_entry([o.y - centre.y, o.z - centre.z], [d.y, d.z], radius)
+        && (o.x + t * d.x - centre.x).abs() <= half
+    {
+        take(t);
+    }
+    // End caps.
+    if d.x.abs() > EPS {
+        for end in [centre.x - half, centre.x + half] {
+            let t = (end - o.x) / d.x;
+            let (y, z) = (o.y + t * d.y - centre.y, o.z + t * d.z - centre.z);
+            if y * y + z * z <= radius * radius {
+                take(t);
+            }
+        }
+    }
+    best
 }

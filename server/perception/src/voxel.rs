@@ -4,14 +4,11 @@
 //! points are radix-sorted by their cell, so voxels are numbered in cell order (z, then y, then
 //! x) and the result depends only on the input.
 
+use graspd_geometry::Aabb;
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 
 use crate::error::PerceptionError;
-use crate::geometry::Aabb;
-
-/// Marks "no voxel" in [`VoxelCloud::voxel_of_point`].
-pub const NO_VOXEL: u32 = u32::MAX;
 
 /// Voxels along one axis the 21-bit key can address.
 const AXIS_VOXELS: f64 = (1u64 << 21) as f64;
@@ -21,7 +18,7 @@ const AXIS_VOXELS: f64 = (1u64 << 21) as f64;
 pub struct VoxelCloud {
     /// One point per occupied voxel: the centroid of its points.
     pub points: Vec<Point3<f32>>,
-    /// For each input point, the index of its voxel in `points`.
+    /// For each input point, the index of its voxel in `points` (every point has one).
     pub voxel_of_point: Vec<u32>,
     /// Input points per voxel.
     pub points_per_voxel: Vec<u32>,
@@ -59,85 +56,135 @@ pub fn voxel_downsample(
     let Some(bounds) = Aabb::from_points(points) else {
         return Ok(VoxelCloud::default());
     };
-    let inv = 1.0 / f64::from(voxel_size);
-    let cell = |v: f32| (f64::from(v) * inv).floor();
-    let origin = [cell(bounds.min.x), cell(bounds.min.y), cell(bounds.min.z)];
-    let top = [cell(bounds.max.x), cell(bounds.max.y), cell(bounds.max.z)];
-    for (axis, ((lo, hi), name)) in origin.iter().zip(&top).zip(['x', 'y', 'z']).enumerate() {
-        if hi - lo >= AXIS_VOXELS - 1.0 {
-            let extent = bounds.extents();
-            return Err(PerceptionError::CloudTooLarge {
-                field,
-                axis: name,
-                extent_m: f64::from(extent.get(axis).copied().unwrap_or(f32::INFINITY)),
-                voxel_size: f64::from(voxel_size),
-            });
-        }
-    }
-    // Linear cell keys from the grid origin (each axis < 2^21, checked above), sorted by a
-    // least-significant-digit radix sort: voxels come out in key order (z, then y, then x).
-    let inv32 = inv as f32;
-    let base = Point3::new(
-        (origin[0] / inv) as f32,
-        (origin[1] / inv) as f32,
-        (origin[2] / inv) as f32,
-    );
-    let dims = [top[0] - origin[0] + 1.0, top[1] - origin[1] + 1.0];
-    let (nx, ny) = (dims[0] as u64, dims[1] as u64);
-    let max_cell = (AXIS_VOXELS - 1.0) as u64;
-    let key_of = |p: &Point3<f32>| -> u64 {
-        // Offsets are >= 0 up to rounding, and `as` saturates negatives to 0: truncation is
-        // the floor here, without a libm call per coordinate.
-        let c = |v: f32, b: f32| (((v - b) * inv32) as u64).min(max_cell);
-        // Clamp x, y to the grid: rounding at the top edge must not spill into the next row.
-        let x = c(p.x, base.x).min(nx - 1);
-        let y = c(p.y, base.y).min(ny - 1);
-        x + nx * (y + ny * c(p.z, base.z))
-    };
-    let max_key = nx * ny * ((top[2] - origin[2]) as u64 + 2);
-    let mut order: Vec<u64>;
-    if max_key < (1 << 32) {
-        // Key in the high half, point index in the low half: one u64 per point.
-        order = points
-            .par_iter()
-            .with_min_len(16_384)
-            .enumerate()
-            .map(|(i, p)| (key_of(p) << 32) | i as u64)
-            .collect();
-        radix_sort_high_bits(&mut order, 64 - max_key.leading_zeros());
-    } else {
-        let mut pairs: Vec<(u64, u32)> = points
-            .iter()
-            .enumerate()
-            .map(|(i, p)| (key_of(p), i as u32))
-            .collect();
-        pairs.sort_unstable();
-        order = pairs
-            .into_iter()
-            .map(|(k, i)| (k << 32) | u64::from(i))
-            .collect();
-        // Only the run structure matters below: re-key runs by rank so keys fit 32 bits.
-        let mut rank = 0u64;
-        let mut previous = None;
-        for o in &mut order {
-            let k = *o >> 32;
-            if previous.is_some_and(|p| p != k) {
-                rank += 1;
+    let grid = Grid::new(&bounds, voxel_size, field)?;
+    let order = grid.sorted_keys(points);
+    Ok(centroids(points, &order))
+}
+
+/// The occupied part of the voxel grid: cells from the one holding the bounds' minimum corner
+/// to the one holding their maximum, keyed linearly (x fastest, then y, then z).
+struct Grid {
+    /// Voxels per metre.
+    inv32: f32,
+    /// The minimum corner of the first cell.
+    base: Point3<f32>,
+    /// Cells along x.
+    nx: u64,
+    /// Cells along y.
+    ny: u64,
+    /// Largest cell index along an axis.
+    max_cell: u64,
+    /// An upper bound of every key.
+    max_key: u64,
+}
+
+impl Grid {
+    /// The grid over `bounds` with cells of `voxel_size` metres.
+    ///
+    /// # Errors
+    /// [`PerceptionError::CloudTooLarge`] on `field` when the bounds span 2²¹ − 1 cells or more
+    /// along an axis.
+    fn new(bounds: &Aabb, voxel_size: f32, field: &'static str) -> Result<Self, PerceptionError> {
+        let inv = 1.0 / f64::from(voxel_size);
+        let cell = |v: f32| (f64::from(v) * inv).floor();
+        let origin = [cell(bounds.min.x), cell(bounds.min.y), cell(bounds.min.z)];
+        let top = [cell(bounds.max.x), cell(bounds.max.y), cell(bounds.max.z)];
+        for (axis, ((lo, hi), name)) in origin.iter().zip(&top).zip(['x', 'y', 'z']).enumerate() {
+            if hi - lo >= AXIS_VOXELS - 1.0 {
+                let extent = bounds.extents();
+                return Err(PerceptionError::CloudTooLarge {
+                    field,
+                    axis: name,
+                    extent_m: f64::from(extent.get(axis).copied().unwrap_or(f32::INFINITY)),
+                    voxel_size: f64::from(voxel_size),
+                });
             }
-            previous = Some(k);
-            *o = (rank << 32) | (*o & 0xFFFF_FFFF);
         }
+        // Linear cell keys from the grid origin (each axis < 2^21, checked above).
+        let base = Point3::new(
+            (origin[0] / inv) as f32,
+            (origin[1] / inv) as f32,
+            (origin[2] / inv) as f32,
+        );
+        let dims = [top[0] - origin[0] + 1.0, top[1] - origin[1] + 1.0];
+        let (nx, ny) = (dims[0] as u64, dims[1] as u64);
+        Ok(Self {
+            inv32: inv as f32,
+            base,
+            nx,
+            ny,
+            max_cell: (AXIS_VOXELS - 1.0) as u64,
+            max_key: nx * ny * ((top[2] - origin[2]) as u64 + 2),
+        })
     }
 
+    /// The linear key of the cell holding `p`.
+    #[inline]
+    fn key_of(&self, p: &Point3<f32>) -> u64 {
+        // Offsets are >= 0 up to rounding, and `as` saturates negatives to 0: truncation is
+        // the floor here, without a libm call per coordinate.
+        let c = |v: f32, b: f32| (((v - b) * self.inv32) as u64).min(self.max_cell);
+        // Clamp x, y to the grid: rounding at the top edge must not spill into the next row.
+        let x = c(p.x, self.base.x).min(self.nx - 1);
+        let y = c(p.y, self.base.y).min(self.ny - 1);
+        x + self.nx * (y + self.ny * c(p.z, self.base.z))
+    }
+
+    /// Every point as `(key << 32) | index`, sorted by key (equal keys in index order). Keys
+    /// that do not fit 32 bits are replaced by their rank: only which points share a cell, and
+    /// the cell order, matter to [`centroids`].
+    fn sorted_keys(&self, points: &[Point3<f32>]) -> Vec<u64> {
+        let mut order: Vec<u64>;
+        if self.max_key < (1 << 32) {
+            // Key in the high half, point index in the low half: one u64 per point, sorted by
+            // a least-significant-digit radix sort.
+            order = points
+                .par_iter()
+                .with_min_len(16_384)
+                .enumerate()
+                .map(|(i, p)| (self.key_of(p) << 32) | i as u64)
+                .collect();
+            radix_sort_high_bits(&mut order, 64 - self.max_key.leading_zeros());
+        } else {
+            let mut pairs: Vec<(u64, u32)> = points
+                .iter()
+                .enumerate()
+                .map(|(i, p)| (self.key_of(p), i as u32))
+                .collect();
+            pairs.sort_unstable();
+            order = pairs
+                .into_iter()
+                .map(|(k, i)| (k << 32) | u64::from(i))
+                .collect();
+            // Only the run structure matters below: re-key runs by rank so keys fit 32 bits.
+            let mut rank = 0u64;
+            let mut previous = None;
+            for o in &mut order {
+                let k = *o >> 32;
+                if previous.is_some_and(|p| p != k) {
+                    rank += 1;
+                }
+                previous = Some(k);
+                *o = (rank << 32) | (*o & 0xFFFF_FFFF);
+            }
+        }
+        order
+    }
+}
+
+/// One point per run of equal keys in `order` (from [`Grid::sorted_keys`]): the centroid of the
+/// run's points, voxels numbered in key order.
+fn centroids(points: &[Point3<f32>], order: &[u64]) -> VoxelCloud {
     let mut out_points = Vec::new();
     let mut counts: Vec<u32> = Vec::new();
-    let mut voxel_of_point = vec![NO_VOXEL; points.len()];
+    // Every entry is written below: `order` holds each point index once.
+    let mut voxel_of_point = vec![0; points.len()];
     let mut run_key = u64::MAX;
     // Sums relative to the run's first point: exact enough in f32 (offsets < one voxel).
     let mut anchor = Point3::origin();
     let mut sum = Vector3::<f32>::zeros();
     let mut n = 0u32;
-    for &o in &order {
+    for &o in order {
         let key = o >> 32;
         let i = (o & 0xFFFF_FFFF) as usize;
         let (Some(p), Some(v)) = (points.get(i), voxel_of_point.get_mut(i)) else {
@@ -161,11 +208,11 @@ pub fn voxel_downsample(
         out_points.push(anchor + sum / n as f32);
         counts.push(n);
     }
-    Ok(VoxelCloud {
+    VoxelCloud {
         points: out_points,
         voxel_of_point,
         points_per_voxel: counts,
-    })
+    }
 }
 
 /// Sorts `values` by their bits `32..32 + key_bits` (stable: equal keys keep their order).

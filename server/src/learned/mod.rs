@@ -4,9 +4,11 @@
 
 mod manifest;
 pub mod model;
+pub mod policy;
 
 pub use manifest::{Manifest, ModelKind};
-pub use model::{ModelRegistry, TorchModel};
+pub use model::{LoadedModel, ModelRegistry, TorchModel};
+pub use policy::Actions;
 
 use std::cell::Cell;
 use std::sync::atomic::{AtomicI32, Ordering};
@@ -41,6 +43,33 @@ pub enum LearnedError {
         rows: usize,
         /// Values per row expected.
         cols: usize,
+    },
+    /// A request field the policy cannot take: no model named, or observations that do not
+    /// fit it.
+    #[error("{field}: {problem}")]
+    Invalid {
+        /// The request field.
+        field: &'static str,
+        /// What is wrong.
+        problem: String,
+    },
+    /// No loaded policy has this name.
+    #[error("model `{name}` is not a loaded policy; loaded policies: [{}]", loaded.join(", "))]
+    UnknownPolicy {
+        /// The name asked for.
+        name: String,
+        /// The loaded policies.
+        loaded: Vec<String>,
+    },
+    /// The model answered with another width than its manifest says.
+    #[error("model `{model}` returned {got} values per row, its manifest says {expected}")]
+    Output {
+        /// The model's name.
+        model: String,
+        /// Values per row returned.
+        got: usize,
+        /// Values per row in the manifest.
+        expected: usize,
     },
     /// libtorch failed while running the model.
     #[error("model `{model}` failed: {reason}")]

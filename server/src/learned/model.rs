@@ -173,11 +173,12 @@ mod tests {
 
     fn testdata(name: &str) -> PathBuf {
         PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../models/testdata")
+            .join("../target/testdata")
             .join(name)
     }
 
-    /// The smoke module made by `models/testdata/make_testdata.py`: y = x·Wᵀ + b with
+    /// The smoke module `models/testdata/make_testdata.py` makes into `target/testdata`:
+    /// y = x·Wᵀ + b with
     /// W = [[1, 2, 3], [-1, 0, 1]] and b = [0.5, -0.5], then tanh on the second output.
     #[test]
     fn torchscript_smoke_module_gives_known_output() {

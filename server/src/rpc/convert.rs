@@ -7,7 +7,7 @@ use tonic::Status;
 
 use super::pb;
 use super::status::invalid;
-use crate::robots::Robot;
+use graspd_pipeline::Robot;
 
 /// How far from 1 a quaternion's norm may be.
 pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-6;

@@ -1,13 +1,15 @@
 //! Handlers of the kinematics RPCs: SolveIK, ForwardKinematics, RegisterRobot, ListRobots.
+//! Each parses its request into domain types (`convert`), calls `graspd-kinematics` or the
+//! robot registry, and converts the answer.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use graspd_kinematics::{
-    Chain, IkError, IkMode, IkOutcome, IkRequest, ModelError, SolutionSet, Tolerance,
-    UnreachableReason,
+    Chain, IkError, IkMode, IkOutcome, IkRequest, SolutionSet, Tolerance, UnreachableReason,
 };
+use graspd_pipeline::{Robot, RobotRegistry};
 use nalgebra::Isometry3;
 use tonic::Status;
 
@@ -15,29 +17,11 @@ use super::convert::{
     isometry, joints_within_limits, optional_isometry, pose, robot_info, tolerance,
 };
 use super::pb;
-use super::status::invalid;
-use crate::robots::{RegistryError, Robot, RobotRegistry};
+use super::status::{ApiError, invalid};
 
-/// Default success tolerances of SolveIK (metres, radians).
-const DEFAULT_TOLERANCE: f64 = 1e-6;
-/// Default numerical time budget per target.
-const DEFAULT_BUDGET_US: u32 = 5_000;
 /// Batches up to this size of closed-form solves run on the async worker (microseconds each);
 /// anything bigger or numerical goes to the blocking pool.
 const INLINE_ANALYTIC_TARGETS: usize = 16;
-
-/// The robot of this name, or NOT_FOUND listing the known ones.
-pub fn robot(registry: &RobotRegistry, name: &str) -> Result<Arc<Robot>, Status> {
-    if name.is_empty() {
-        return Err(invalid("robot", "missing: name a robot (see ListRobots)"));
-    }
-    registry.get(name).ok_or_else(|| {
-        Status::not_found(format!(
-            "robot `{name}` is not known; known robots: {}",
-            registry.names().join(", ")
-        ))
-    })
-}
 
 /// The request's chain: the robot's, or with the request's TCP override.
 fn chain_for(robot: &Robot, tip_from_tcp: Option<&pb::Pose>) -> Result<Chain, Status> {
@@ -60,101 +44,113 @@ impl Drop for CancelOnDrop {
     }
 }
 
-/// SolveIK.
+/// A parsed SolveIK call: the chain, the targets in its base frame, and the request.
+struct IkCall {
+    chain: Chain,
+    targets: Vec<Isometry3<f64>>,
+    ik: IkRequest,
+}
+
+impl IkCall {
+    /// Parses the request against the registry; unset tolerances and budget take
+    /// [`IkRequest::default`]'s.
+    fn parse(registry: &RobotRegistry, request: &pb::SolveIkRequest) -> Result<Self, ApiError> {
+        let robot = registry.lookup(&request.robot)?;
+        let chain = chain_for(&robot, request.tip_from_tcp.as_ref())?;
+        if request.targets_in_base.is_empty() {
+            return Err(invalid("targets_in_base", "empty: give at least one target pose").into());
+        }
+        let targets = request
+            .targets_in_base
+            .iter()
+            .enumerate()
+            .map(|(i, target)| isometry(&format!("targets_in_base[{i}]"), Some(target)))
+            .collect::<Result<Vec<_>, _>>()?;
+        let seed = request
+            .seed
+            .as_ref()
+            .map(|seed| joints_within_limits("seed.positions", &chain, &seed.positions))
+            .transpose()?;
+        let mode = match pb::IkMode::try_from(request.mode) {
+            Ok(pb::IkMode::Auto) => IkMode::Auto,
+            Ok(pb::IkMode::Analytic) => IkMode::Analytic,
+            Ok(pb::IkMode::Numerical) => IkMode::Numerical,
+            Err(_) => {
+                return Err(invalid("mode", format!("{} is not an IkMode", request.mode)).into());
+            }
+        };
+        if mode == IkMode::Analytic && !chain.is_ur_like() {
+            return Err(Status::failed_precondition(format!(
+                "mode: ANALYTIC needs a UR-family chain (6 revolute joints, three parallel middle axes, a spherical-offset wrist); robot `{}` is not one — use AUTO or NUMERICAL",
+                robot.name
+            ))
+            .into());
+        }
+        let defaults = IkRequest::default();
+        let ik = IkRequest {
+            mode,
+            solutions: if request.all_solutions {
+                SolutionSet::All
+            } else {
+                SolutionSet::Best
+            },
+            tolerance: Tolerance {
+                position_m: tolerance(
+                    "position_tolerance",
+                    request.position_tolerance,
+                    defaults.tolerance.position_m,
+                )?,
+                orientation_rad: tolerance(
+                    "orientation_tolerance",
+                    request.orientation_tolerance,
+                    defaults.tolerance.orientation_rad,
+                )?,
+            },
+            time_budget: match request.timeout_us {
+                0 => defaults.time_budget,
+                us => Duration::from_micros(u64::from(us)),
+            },
+            seed,
+            rng_seed: request.random_seed,
+        };
+        Ok(Self { chain, targets, ik })
+    }
+
+    /// Whether every target is a closed-form solve.
+    fn analytic(&self) -> bool {
+        self.ik.mode != IkMode::Numerical && self.chain.is_ur_like()
+    }
+
+    /// Solves every target in order, stopping when `cancelled` is set.
+    fn solve(&self, cancelled: &AtomicBool) -> Result<pb::SolveIkResponse, ApiError> {
+        let mut results = Vec::with_capacity(self.targets.len());
+        for target in &self.targets {
+            if cancelled.load(Ordering::Relaxed) {
+                return Err(Status::cancelled("SolveIK: the call was cancelled").into());
+            }
+            results.push(ik_result(graspd_kinematics::solve(
+                &self.chain,
+                target,
+                &self.ik,
+            ))?);
+        }
+        Ok(pb::SolveIkResponse { results })
+    }
+}
+
+/// SolveIK: small closed-form batches answer on the async worker, the rest on the blocking
+/// pool, where a call whose client has gone stops between targets.
 pub async fn solve_ik(
     registry: &RobotRegistry,
     request: pb::SolveIkRequest,
-) -> Result<pb::SolveIkResponse, Status> {
-    let robot = robot(registry, &request.robot)?;
-    let chain = chain_for(&robot, request.tip_from_tcp.as_ref())?;
-    if request.targets_in_base.is_empty() {
-        return Err(invalid(
-            "targets_in_base",
-            "empty: give at least one target pose",
-        ));
-    }
-    let targets = request
-        .targets_in_base
-        .iter()
-        .enumerate()
-        .map(|(i, target)| isometry(&format!("targets_in_base[{i}]"), Some(target)))
-        .collect::<Result<Vec<_>, _>>()?;
-    let seed = request
-        .seed
-        .as_ref()
-        .map(|seed| joints_within_limits("seed.positions", &chain, &seed.positions))
-        .transpose()?;
-    let mode = match pb::IkMode::try_from(request.mode) {
-        Ok(pb::IkMode::Auto) => IkMode::Auto,
-        Ok(pb::IkMode::Analytic) => IkMode::Analytic,
-        Ok(pb::IkMode::Numerical) => IkMode::Numerical,
-        Err(_) => {
-            return Err(invalid(
-                "mode",
-                format!("{} is not an IkMode", request.mode),
-            ));
-        }
-    };
-    if mode == IkMode::Analytic && !chain.is_ur_like() {
-        return Err(Status::failed_precondition(format!(
-            "mode: ANALYTIC needs a UR-family chain (6 revolute joints, three parallel middle axes, a spherical-offset wrist); robot `{}` is not one — use AUTO or NUMERICAL",
-            robot.name
-        )));
-    }
-    let ik = IkRequest {
-        mode,
-        solutions: if request.all_solutions {
-            SolutionSet::All
-        } else {
-            SolutionSet::Best
-        },
-        tolerance: Tolerance {
-            position_m: tolerance(
-                "position_tolerance",
-                request.position_tolerance,
-                DEFAULT_TOLERANCE,
-            )?,
-            orientation_rad: tolerance(
-                "orientation_tolerance",
-                request.orientation_tolerance,
-                DEFAULT_TOLERANCE,
-            )?,
-        },
-        time_budget: Duration::from_micros(u64::from(if request.timeout_us == 0 {
-            DEFAULT_BUDGET_US
-        } else {
-            request.timeout_us
-        })),
-        seed,
-        rng_seed: request.random_seed,
-    };
-
-    let analytic = mode != IkMode::Numerical && chain.is_ur_like();
-    if analytic && targets.len() <= INLINE_ANALYTIC_TARGETS {
-        let never = AtomicBool::new(false);
-        return solve_batch(&chain, &targets, &ik, &never);
+) -> Result<pb::SolveIkResponse, ApiError> {
+    let call = IkCall::parse(registry, &request)?;
+    if call.analytic() && call.targets.len() <= INLINE_ANALYTIC_TARGETS {
+        return call.solve(&AtomicBool::new(false));
     }
     let cancelled = Arc::new(AtomicBool::new(false));
     let _guard = CancelOnDrop(Arc::clone(&cancelled));
-    tokio::task::spawn_blocking(move || solve_batch(&chain, &targets, &ik, &cancelled))
-        .await
-        .map_err(|err| Status::internal(format!("IK worker failed: {err}")))?
-}
-
-fn solve_batch(
-    chain: &Chain,
-    targets: &[Isometry3<f64>],
-    request: &IkRequest,
-    cancelled: &AtomicBool,
-) -> Result<pb::SolveIkResponse, Status> {
-    let mut results = Vec::with_capacity(targets.len());
-    for target in targets {
-        if cancelled.load(Ordering::Relaxed) {
-            return Err(Status::cancelled("SolveIK: the call was cancelled"));
-        }
-        results.push(ik_result(graspd_kinematics::solve(chain, target, request))?);
-    }
-    Ok(pb::SolveIkResponse { results })
+    tokio::task::spawn_blocking(move || call.solve(&cancelled)).await?
 }
 
 fn micros(duration: Duration) -> u32 {
@@ -165,7 +161,8 @@ fn count(n: usize) -> u32 {
     u32::try_from(n).unwrap_or(u32::MAX)
 }
 
-fn ik_result(outcome: Result<IkOutcome, IkError>) -> Result<pb::IkResult, Status> {
+/// One target's answer: solved, unreachable or out of time are results; the rest are errors.
+fn ik_result(outcome: Result<IkOutcome, IkError>) -> Result<pb::IkResult, ApiError> {
     match outcome {
         Ok(outcome) => {
             let best = outcome.solutions.first();
@@ -207,26 +204,23 @@ fn ik_result(outcome: Result<IkOutcome, IkError>) -> Result<pb::IkResult, Status
                 elapsed_us: micros(unreachable.elapsed),
             })
         }
-        Err(err @ (IkError::InvalidSeed(_) | IkError::InvalidTarget)) => Err(invalid("seed", err)),
-        Err(err @ IkError::NotAnalytic { .. }) => {
-            Err(Status::failed_precondition(format!("mode: {err}")))
-        }
-        Err(err) => Err(Status::internal(err.to_string())),
+        Err(err) => Err(err.into()),
     }
 }
 
-/// ForwardKinematics.
+/// ForwardKinematics: the TCP (and with `all_links` every link) per configuration.
 pub fn forward_kinematics(
     registry: &RobotRegistry,
     request: &pb::ForwardKinematicsRequest,
-) -> Result<pb::ForwardKinematicsResponse, Status> {
-    let robot = robot(registry, &request.robot)?;
+) -> Result<pb::ForwardKinematicsResponse, ApiError> {
+    let robot = registry.lookup(&request.robot)?;
     let chain = chain_for(&robot, request.tip_from_tcp.as_ref())?;
     if request.configurations.is_empty() {
         return Err(invalid(
             "configurations",
             "empty: give at least one joint configuration",
-        ));
+        )
+        .into());
     }
     let link_names = chain.link_names();
     let results = request
@@ -260,11 +254,12 @@ pub fn forward_kinematics(
     Ok(pb::ForwardKinematicsResponse { results })
 }
 
-/// RegisterRobot.
+/// RegisterRobot: the chain from the URDF between the two links, with an optional TCP, added
+/// to the registry.
 pub fn register_robot(
     registry: &RobotRegistry,
     request: &pb::RegisterRobotRequest,
-) -> Result<pb::RegisterRobotResponse, Status> {
+) -> Result<pb::RegisterRobotResponse, ApiError> {
     for (field, value) in [
         ("name", &request.name),
         ("urdf", &request.urdf),
@@ -272,39 +267,24 @@ pub fn register_robot(
         ("tip_link", &request.tip_link),
     ] {
         if value.trim().is_empty() {
-            return Err(invalid(field, "missing"));
+            return Err(invalid(field, "missing").into());
         }
     }
-    let chain =
-        Chain::from_urdf(&request.urdf, &request.base_link, &request.tip_link).map_err(|err| {
-            match err {
-                // These name their field already (`urdf: …`, `tip_link: …`).
-                ModelError::UrdfParse { .. } | ModelError::MissingLink { .. } => {
-                    Status::invalid_argument(err.to_string())
-                }
-                other => invalid("urdf", other),
-            }
-        })?;
+    let chain = Chain::from_urdf(&request.urdf, &request.base_link, &request.tip_link)?;
     let chain = match optional_isometry("tip_from_tcp", request.tip_from_tcp.as_ref())? {
         Some(tcp) => chain
             .with_tip_from_tcp(tcp)
             .map_err(|err| invalid("tip_from_tcp", err))?,
         None => chain,
     };
-    let robot = registry
-        .register(&request.name, chain, request.replace)
-        .map_err(|err| match err {
-            RegistryError::BadName(_) => invalid("name", &err),
-            RegistryError::Exists(_) => Status::already_exists(format!("name: {err}")),
-            RegistryError::Builtin(_) => Status::failed_precondition(format!("name: {err}")),
-        })?;
+    let robot = registry.register(&request.name, chain, request.replace)?;
     tracing::info!(robot = %robot.name, dof = robot.chain.dof(), analytic = robot.chain.is_ur_like(), "robot registered");
     Ok(pb::RegisterRobotResponse {
         robot: Some(robot_info(&robot)),
     })
 }
 
-/// ListRobots.
+/// ListRobots: every robot, by name.
 pub fn list_robots(registry: &RobotRegistry) -> pb::ListRobotsResponse {
     pb::ListRobotsResponse {
         robots: registry

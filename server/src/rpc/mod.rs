@@ -1,6 +1,8 @@
 //! The gRPC layer: the generated `graspd.v1` types, the `GraspPlanner` service implementation,
 //! conversions between protobuf and domain types, and error-to-status mapping. Handlers are
-//! thin: validate and convert the request once, call the domain, convert the answer.
+//! thin: parse the request into domain types once, call the domain (the PlanGrasps pipeline,
+//! kinematics, the learned policies), convert the answer; every error becomes a status in
+//! `status`.
 
 pub mod call;
 mod convert;
@@ -13,9 +15,9 @@ use std::sync::Arc;
 
 use tonic::{Request, Response, Status, Streaming};
 
-use crate::inspect::Inspector;
+use graspd_pipeline::{Pipeline, RobotRegistry};
+
 use crate::learned::{self, ModelKind, ModelRegistry};
-use crate::robots::RobotRegistry;
 
 /// The generated protobuf and gRPC code of package `graspd.v1`.
 #[allow(
@@ -32,28 +34,23 @@ pub mod pb {
     pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("graspd_descriptor");
 }
 
-pub use status::invalid;
+pub use status::{ApiError, invalid};
 
-/// What every handler shares: the loaded models and robots.
+/// What every handler shares: the loaded models and the PlanGrasps pipeline with its robots.
 #[derive(Debug)]
 pub struct Planner {
     models: Arc<ModelRegistry>,
-    robots: Arc<RobotRegistry>,
-    inspector: Arc<Inspector>,
+    pipeline: Pipeline,
 }
 
 impl Planner {
-    /// A planner serving these models and robots, recording through `inspector`.
-    pub fn new(
-        models: Arc<ModelRegistry>,
-        robots: Arc<RobotRegistry>,
-        inspector: Arc<Inspector>,
-    ) -> Self {
-        Self {
-            models,
-            robots,
-            inspector,
-        }
+    /// A planner serving these models, planning grasps through `pipeline`.
+    pub fn new(models: Arc<ModelRegistry>, pipeline: Pipeline) -> Self {
+        Self { models, pipeline }
+    }
+
+    fn robots(&self) -> &RobotRegistry {
+        self.pipeline.robots()
     }
 }
 
@@ -63,51 +60,55 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
         &self,
         request: Request<pb::SolveIkRequest>,
     ) -> Result<Response<pb::SolveIkResponse>, Status> {
-        kinematics::solve_ik(&self.robots, request.into_inner())
-            .await
-            .map(Response::new)
+        Ok(Response::new(
+            kinematics::solve_ik(self.robots(), request.into_inner()).await?,
+        ))
     }
 
     async fn forward_kinematics(
         &self,
         request: Request<pb::ForwardKinematicsRequest>,
     ) -> Result<Response<pb::ForwardKinematicsResponse>, Status> {
-        kinematics::forward_kinematics(&self.robots, request.get_ref()).map(Response::new)
+        Ok(Response::new(kinematics::forward_kinematics(
+            self.robots(),
+            request.get_ref(),
+        )?))
     }
 
     async fn register_robot(
         &self,
         request: Request<pb::RegisterRobotRequest>,
     ) -> Result<Response<pb::RegisterRobotResponse>, Status> {
-        kinematics::register_robot(&self.robots, request.get_ref()).map(Response::new)
+        Ok(Response::new(kinematics::register_robot(
+            self.robots(),
+            request.get_ref(),
+        )?))
     }
 
     async fn list_robots(
         &self,
         _request: Request<pb::ListRobotsRequest>,
     ) -> Result<Response<pb::ListRobotsResponse>, Status> {
-        Ok(Response::new(kinematics::list_robots(&self.robots)))
+        Ok(Response::new(kinematics::list_robots(self.robots())))
     }
 
     async fn plan_grasps(
         &self,
         request: Request<pb::PlanGraspsRequest>,
     ) -> Result<Response<pb::PlanGraspsResponse>, Status> {
-        grasps::plan_grasps(
-            &self.robots,
-            None,
-            Arc::clone(&self.inspector),
-            request.into_inner(),
-        )
-        .await
-        .map(Response::new)
+        Ok(Response::new(
+            grasps::plan_grasps(&self.pipeline, request.into_inner()).await?,
+        ))
     }
 
     async fn step_policy(
         &self,
         request: Request<pb::StepPolicyRequest>,
     ) -> Result<Response<pb::StepPolicyResponse>, Status> {
-        policy::step_policy(&self.models, request.get_ref()).map(Response::new)
+        Ok(Response::new(policy::step_policy(
+            &self.models,
+            request.get_ref(),
+        )?))
     }
 
     type StreamPolicyStream = policy::PolicySession;

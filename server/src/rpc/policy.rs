@@ -4,99 +4,31 @@
 use std::pin::Pin;
 use std::sync::Arc;
 use std::task::{Context, Poll, ready};
-use std::time::Instant;
 
 use tokio_stream::Stream;
 use tonic::{Status, Streaming};
 
 use super::pb;
-use super::status::invalid;
-use crate::learned::{ModelKind, ModelRegistry, model::LoadedModel};
+use super::status::{ApiError, invalid};
+use crate::learned::{Actions, LoadedModel, ModelRegistry};
 
-/// The policy of this name, or NOT_FOUND listing the loaded ones.
-fn policy(models: &ModelRegistry, name: &str) -> Result<Arc<LoadedModel>, Status> {
-    if name.is_empty() {
-        return Err(invalid("model", "missing: name a policy (see ListModels)"));
-    }
-    models
-        .get(name)
-        .filter(|m| m.manifest.kind == ModelKind::Policy)
-        .ok_or_else(|| {
-            let policies: Vec<&str> = models
-                .iter()
-                .filter(|m| m.manifest.kind == ModelKind::Policy)
-                .map(|m| m.manifest.name.as_str())
-                .collect();
-            Status::not_found(format!(
-                "model `{name}` is not a loaded policy; loaded policies: [{}]",
-                policies.join(", ")
-            ))
-        })
+fn micros(actions: &Actions) -> u32 {
+    u32::try_from(actions.inference.as_micros()).unwrap_or(u32::MAX)
 }
 
-/// Runs `rows` observations through the policy; actions clamped to the manifest's bounds.
-fn act(
-    model: &LoadedModel,
-    field: &'static str,
-    observations: &[f32],
-    rows: usize,
-) -> Result<(Vec<f32>, u32), Status> {
-    let manifest = &model.manifest;
-    let cols = manifest.input_dim;
-    if observations.len() != rows * cols {
-        return Err(invalid(
-            field,
-            format!(
-                "expected {rows} × {cols} = {} values (model `{}` takes {cols} per observation), got {}",
-                rows * cols,
-                manifest.name,
-                observations.len()
-            ),
-        ));
-    }
-    if let Some(i) = observations.iter().position(|v| !v.is_finite()) {
-        return Err(invalid(
-            field,
-            format!(
-                "value {i} is {}",
-                observations.get(i).copied().unwrap_or(f32::NAN)
-            ),
-        ));
-    }
-    let start = Instant::now();
-    let (mut actions, out_cols) = model.model.forward(field, observations, rows, cols)?;
-    let elapsed = u32::try_from(start.elapsed().as_micros()).unwrap_or(u32::MAX);
-    if out_cols != manifest.output_dim {
-        return Err(Status::internal(format!(
-            "model `{}` returned {out_cols} values per row, its manifest says {}",
-            manifest.name, manifest.output_dim
-        )));
-    }
-    if !manifest.action_low.is_empty() && !manifest.action_high.is_empty() {
-        for (i, a) in actions.iter_mut().enumerate() {
-            let j = i % out_cols;
-            if let (Some(lo), Some(hi)) = (manifest.action_low.get(j), manifest.action_high.get(j))
-            {
-                *a = a.clamp(*lo, *hi);
-            }
-        }
-    }
-    Ok((actions, elapsed))
-}
-
-/// StepPolicy.
+/// StepPolicy: a batch of observations (`batch_size` rows, 0 meaning 1) → actions.
 pub fn step_policy(
     models: &ModelRegistry,
     request: &pb::StepPolicyRequest,
-) -> Result<pb::StepPolicyResponse, Status> {
-    let model = policy(models, &request.model)?;
+) -> Result<pb::StepPolicyResponse, ApiError> {
+    let model = models.policy(&request.model)?;
     let rows = request.batch_size.max(1) as usize;
-    let (actions, inference_us) = act(&model, "observations", &request.observations, rows)?;
+    let actions = model.act("observations", &request.observations, rows)?;
     Ok(pb::StepPolicyResponse {
-        actions,
+        inference_us: micros(&actions),
         batch_size: u32::try_from(rows).unwrap_or(u32::MAX),
-        action_dim: u32::try_from(model.manifest.output_dim).unwrap_or(u32::MAX),
-        inference_us,
+        action_dim: u32::try_from(actions.dim).unwrap_or(u32::MAX),
+        actions: actions.values,
     })
 }
 
@@ -140,7 +72,8 @@ impl Stream for PolicySession {
                 Poll::Ready(None)
             }
             Some(Ok(request)) => {
-                let answer = step_stream(&this.models, &mut this.model, &request);
+                let answer =
+                    step_stream(&this.models, &mut this.model, &request).map_err(Status::from);
                 this.ended = answer.is_err();
                 Poll::Ready(Some(answer))
             }
@@ -152,30 +85,25 @@ fn step_stream(
     models: &ModelRegistry,
     session: &mut Option<Arc<LoadedModel>>,
     request: &pb::PolicyStreamRequest,
-) -> Result<pb::PolicyStreamResponse, Status> {
+) -> Result<pb::PolicyStreamResponse, ApiError> {
     let model = match session {
-        Some(model) => {
-            if !request.model.is_empty() && request.model != model.manifest.name {
-                return Err(invalid(
-                    "model",
-                    format!(
-                        "this stream serves `{}`; open another stream for `{}`",
-                        model.manifest.name, request.model
-                    ),
-                ));
-            }
-            Arc::clone(model)
+        Some(model) if !request.model.is_empty() && request.model != model.manifest.name => {
+            return Err(invalid(
+                "model",
+                format!(
+                    "this stream serves `{}`; open another stream for `{}`",
+                    model.manifest.name, request.model
+                ),
+            )
+            .into());
         }
-        None => {
-            let model = policy(models, &request.model)?;
-            *session = Some(Arc::clone(&model));
-            model
-        }
+        Some(model) => Arc::clone(model),
+        None => Arc::clone(session.insert(models.policy(&request.model)?)),
     };
-    let (action, inference_us) = act(&model, "observation", &request.observation, 1)?;
+    let actions = model.act("observation", &request.observation, 1)?;
     Ok(pb::PolicyStreamResponse {
         sequence: request.sequence,
-        action,
-        inference_us,
+        inference_us: micros(&actions),
+        action: actions.values,
     })
 }

@@ -1,5 +1,7 @@
-//! Small geometric value types shared by the perception stages: axis-aligned boxes and planes,
-//! in single precision like the point clouds they describe.
+//! Geometric value types shared by graspd's perception and grasp planning: [`Aabb`], an
+//! axis-aligned box (workspaces, crop boxes, cluster bounds), and [`Plane`], a plane with a unit
+//! normal (the table). Single precision, like the point clouds they describe; the frame is
+//! whatever the value's name says (`workspace_in_world`).
 
 use nalgebra::{Point3, Unit, Vector3};
 
@@ -16,7 +18,7 @@ impl Aabb {
     /// The box spanned by two opposite corners, in either order.
     ///
     /// ```
-    /// use graspd_perception::Aabb;
+    /// use graspd_geometry::Aabb;
     /// use nalgebra::Point3;
     /// let b = Aabb::from_corners(Point3::new(1.0, 0.0, 2.0), Point3::new(0.0, 1.0, 0.0));
     /// assert_eq!(b.min, Point3::new(0.0, 0.0, 0.0));
@@ -46,7 +48,8 @@ impl Aabb {
         Some(b)
     }
 
-    /// Whether `p` lies inside or on the box.
+    /// Whether `p` lies inside or on the box (every comparison inclusive; a NaN coordinate is
+    /// outside).
     #[must_use]
     #[inline]
     pub fn contains(&self, p: &Point3<f32>) -> bool {
@@ -72,6 +75,14 @@ impl Aabb {
 }
 
 /// A plane `normal · p + d = 0` with a unit normal.
+///
+/// ```
+/// use graspd_geometry::Plane;
+/// use nalgebra::{Point3, Vector3};
+/// let table = Plane::from_point_normal(&Point3::new(0.0, 0.0, 0.1), Vector3::z_axis());
+/// assert!((table.signed_distance(&Point3::new(0.3, -0.2, 0.25)) - 0.15).abs() < 1e-6);
+/// assert!(table.flipped().signed_distance(&Point3::origin()) > 0.0);
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Plane {
     /// Unit normal; for the table it points to the side the camera is on (up).

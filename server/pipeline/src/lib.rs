@@ -1,0 +1,32 @@
+//! One PlanGrasps call in domain terms, between the gRPC layer and the domain crates.
+//!
+//! The flow of [`Pipeline::plan`]: the request's settings get their defaults and are checked
+//! against their bounds ([`settings`]), the frame is decoded into a checked camera-frame cloud
+//! ([`frame`]), perception finds the table and the objects (`graspd-perception`), the planner
+//! samples, checks and ranks hand frames (`graspd-grasp`, with an optional learned
+//! [`Scorer`](graspd_grasp::Scorer)), and, when the request names a robot, only grasps the arm
+//! can reach along pre-grasp → grasp → lift are kept ([`reach`], `graspd-kinematics`). An
+//! [`Observer`] (inspection) sees each call and never changes it.
+//!
+//! This crate knows nothing of gRPC, libtorch or rerun: the rpc layer turns protobuf into a
+//! [`PlanRequest`] and maps [`PlanningError`] to statuses; the learned scorer and the recorder
+//! come in through traits.
+
+pub mod error;
+pub mod frame;
+pub mod observer;
+pub mod plan;
+pub mod reach;
+pub mod robots;
+pub mod settings;
+
+pub use error::PlanningError;
+pub use frame::{Frame, TargetSpec};
+pub use observer::{Observer, PlanRecord, Unobserved};
+pub use plan::{GraspOut, Pipeline, PlanOut, PlanRequest, grasp_from_tcp};
+pub use reach::{GraspMotion, Reach, ReachOut};
+pub use robots::{RegistryError, Robot, RobotError, RobotRegistry};
+pub use settings::{
+    ApproachSetting, CustomGripper, GraspSettings, GripperChoice, PerceptionSettings,
+    RankingChoice, ReachSettings,
+};

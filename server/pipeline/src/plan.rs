@@ -1,0 +1,363 @@
+//! The pipeline of one PlanGrasps call: settings resolved, frame decoded, scene perceived,
+//! grasps planned, placed as the hand a cell commands, and (with a robot) kept only where the
+//! arm reaches them. [`Pipeline`] holds what every call shares: the robots, the optional
+//! learned scorer and the observer.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use graspd_grasp::{
+    GraspCounts, GraspScene, Gripper, PlanParams, PlannedGrasp, Planning, Ranking, Scorer,
+};
+use graspd_perception::{Aabb, PerceptionCounts, PerceptionParams, Plane, Scene};
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
+
+use crate::error::PlanningError;
+use crate::frame::{Frame, TargetSpec};
+use crate::observer::{Observer, PlanRecord};
+use crate::reach::{Reach, ReachOut};
+use crate::robots::RobotRegistry;
+use crate::settings::{GraspSettings, GripperChoice, PerceptionSettings, ReachSettings};
+
+/// A PlanGrasps request in domain terms, as parsed from the wire: settings not yet checked.
+#[derive(Debug, Clone)]
+pub struct PlanRequest {
+    /// The sensor data.
+    pub frame: Frame,
+    /// The camera in the world (`None`: unknown, so "up" is too and the table may be tilted).
+    pub world_from_camera: Option<Isometry3<f64>>,
+    /// Grasp centres and points inside this box only, world frame.
+    pub workspace: Option<Aabb>,
+    /// What to grasp (`None`: the best in the scene).
+    pub target: Option<TargetSpec>,
+    /// The gripper.
+    pub gripper: GripperChoice,
+    /// Perception tuning.
+    pub perception: PerceptionSettings,
+    /// Sampling, constraints, suppression, count and order.
+    pub grasp: GraspSettings,
+    /// Reachability, when a robot is named.
+    pub reach: Option<ReachSettings>,
+    /// Seed of every random choice (RANSAC, sampling, random ranking).
+    pub seed: u64,
+}
+
+/// A planned grasp with everything a cell needs.
+#[derive(Debug, Clone)]
+pub struct GraspOut {
+    /// The planner's grasp.
+    pub grasp: PlannedGrasp,
+    /// The grasp frame in the world.
+    pub world_from_grasp: Isometry3<f64>,
+    /// The TCP in the world (tool convention: z approach, y closing): the hand pose that was
+    /// checked.
+    pub world_from_tcp: Isometry3<f64>,
+    /// The flange in the world.
+    pub world_from_flange: Isometry3<f64>,
+    /// With reachability: the TCP in the base, the grasp configuration, and the path.
+    pub reach: Option<ReachOut>,
+}
+
+/// The answer of one call.
+#[derive(Debug, Clone)]
+pub struct PlanOut {
+    /// Best first.
+    pub grasps: Vec<GraspOut>,
+    /// Stage durations in pipeline order.
+    pub timings: Vec<(&'static str, Duration)>,
+    /// Perception counts.
+    pub perception: PerceptionCounts,
+    /// Candidate counts, unreachable ones included.
+    pub counts: GraspCounts,
+    /// The table plane, world frame.
+    pub table: Option<Plane>,
+    /// The ranking used.
+    pub ranking: Ranking,
+    /// The gripper the grasps were checked for.
+    pub gripper: Gripper,
+    /// The camera in the world the call planned with (identity when the request gave none).
+    pub world_from_camera: Isometry3<f64>,
+}
+
+/// The TCP relative to the grasp frame for a gripper at fingertip depth `depth`.
+#[must_use]
+pub fn grasp_from_tcp(gripper: &Gripper, depth: f32) -> Isometry3<f64> {
+    // Tool axes in the grasp frame: x_tool = −z, y_tool = y, z_tool = x.
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::new(
+        0.0, 0.0, 1.0, //
+        0.0, 1.0, 0.0, //
+        -1.0, 0.0, 0.0,
+    ));
+    Isometry3::from_parts(
+        Translation3::new(f64::from(depth - gripper.tcp_to_fingertip), 0.0, 0.0),
+        UnitQuaternion::from_rotation_matrix(&rotation),
+    )
+}
+
+impl GraspOut {
+    /// The grasp placed as `gripper`'s hand, not yet checked for reach.
+    fn place(grasp: PlannedGrasp, gripper: &Gripper) -> Self {
+        let world_from_grasp: Isometry3<f64> = grasp.candidate.world_from_grasp.cast();
+        let world_from_tcp = world_from_grasp * grasp_from_tcp(gripper, grasp.candidate.depth);
+        let world_from_flange =
+            world_from_tcp * Translation3::new(0.0, 0.0, -f64::from(gripper.flange_to_tcp));
+        Self {
+            grasp,
+            world_from_grasp,
+            world_from_tcp,
+            world_from_flange,
+            reach: None,
+        }
+    }
+}
+
+/// A request with its settings resolved.
+struct Call {
+    frame: Frame,
+    world_from_camera: Isometry3<f64>,
+    workspace: Option<Aabb>,
+    target: Option<TargetSpec>,
+    gripper: Gripper,
+    perception: PerceptionParams,
+    params: PlanParams,
+    reach: Option<Reach>,
+}
+
+/// What every PlanGrasps call shares.
+#[derive(Clone)]
+pub struct Pipeline {
+    robots: Arc<RobotRegistry>,
+    scorer: Option<Arc<dyn Scorer>>,
+    observer: Arc<dyn Observer>,
+}
+
+impl std::fmt::Debug for Pipeline {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Pipeline")
+            .field("robots", &self.robots)
+            .field("scorer", &self.scorer.is_some())
+            .field("observed", &self.observer.is_on())
+            .finish()
+    }
+}
+
+impl Pipeline {
+    /// A pipeline planning for these robots, ranking with `scorer` when learned ranking is
+    /// asked for, shown to `observer`.
+    pub fn new(
+        robots: Arc<RobotRegistry>,
+        scorer: Option<Arc<dyn Scorer>>,
+        observer: Arc<dyn Observer>,
+    ) -> Self {
+        Self {
+            robots,
+            scorer,
+            observer,
+        }
+    }
+
+    /// The robots it plans for.
+    #[must_use]
+    pub fn robots(&self) -> &Arc<RobotRegistry> {
+        &self.robots
+    }
+
+    /// Runs one call (blocking: tens of milliseconds on a full frame).
+    ///
+    /// # Errors
+    /// [`PlanningError`]: a setting out of bounds or an unusable frame (the field named), an
+    /// unknown robot, learned ranking without a model, or a broken invariant.
+    pub fn plan(&self, request: PlanRequest) -> Result<PlanOut, PlanningError> {
+        let call = self.resolve(request)?;
+        self.run(call)
+    }
+
+    /// Checks the settings and gives them their defaults.
+    fn resolve(&self, request: PlanRequest) -> Result<Call, PlanningError> {
+        let gripper = request.gripper.resolve()?;
+        let mut perception = request.perception.resolve(request.seed)?;
+        if request.world_from_camera.is_none() {
+            // Without the camera pose "up" is unknown: take the dominant plane at any tilt.
+            perception.plane_max_tilt = std::f32::consts::FRAC_PI_2;
+        }
+        let params =
+            request
+                .grasp
+                .resolve(request.workspace, request.seed, self.scorer.is_some())?;
+        let reach = request
+            .reach
+            .as_ref()
+            .map(|reach| reach.resolve(&self.robots))
+            .transpose()?;
+        Ok(Call {
+            frame: request.frame,
+            world_from_camera: request
+                .world_from_camera
+                .unwrap_or_else(Isometry3::identity),
+            workspace: request.workspace,
+            target: request.target,
+            gripper,
+            perception,
+            params,
+            reach,
+        })
+    }
+
+    /// Decode → perceive → plan → place → reach, then shows the call to the observer.
+    fn run(&self, call: Call) -> Result<PlanOut, PlanningError> {
+        let Call {
+            frame,
+            world_from_camera,
+            workspace,
+            target,
+            gripper,
+            perception,
+            mut params,
+            reach,
+        } = call;
+        let cloud = frame.decode()?;
+        let mut timings = vec![("decode", cloud.decode_time)];
+        let observed = self.observer.is_on();
+        let input_in_world = if observed {
+            let pose: Isometry3<f32> = world_from_camera.cast();
+            cloud.points_in_camera.iter().map(|p| pose * p).collect()
+        } else {
+            Vec::new()
+        };
+        let scene = graspd_perception::perceive(
+            cloud,
+            &world_from_camera,
+            workspace.as_ref(),
+            &perception,
+        )?;
+        timings.extend_from_slice(scene.timings());
+
+        let start = Instant::now();
+        let grasp_scene = grasp_scene(&scene, target.as_ref())?;
+        timings.push(("index", start.elapsed()));
+
+        let wanted = params.max_grasps;
+        // Recording draws every candidate and every refused frame; nothing else changes.
+        params.sampler.keep_rejected = observed;
+        if reach.is_some() {
+            // Ask for more: some will be out of the arm's reach.
+            params.max_grasps = wanted.saturating_mul(3);
+        }
+        let planning = graspd_grasp::plan(
+            &grasp_scene,
+            &gripper,
+            &params,
+            &scene.camera_in_world(),
+            self.scorer.as_deref(),
+        )?;
+        timings.extend(planning.stages.iter().copied());
+        let Planning {
+            grasps: planned,
+            mut counts,
+            scored,
+            rejected,
+            ..
+        } = planning;
+
+        let start = Instant::now();
+        let (grasps, unreachable) = keep_reachable(planned, &gripper, reach.as_ref(), wanted);
+        if reach.is_some() {
+            timings.push(("reachability", start.elapsed()));
+        }
+        counts.unreachable = unreachable;
+        // The planner kept more when the arm must reach them; what is kept is what returns.
+        counts.kept = u32::try_from(grasps.len()).unwrap_or(u32::MAX);
+        let out = PlanOut {
+            grasps,
+            timings,
+            perception: *scene.counts(),
+            counts,
+            table: scene.table().copied(),
+            ranking: params.ranking,
+            gripper,
+            world_from_camera,
+        };
+        if observed {
+            self.observer.observe(&PlanRecord {
+                input_in_world: &input_in_world,
+                scene: &scene,
+                scored: &scored,
+                rejected: &rejected,
+                out: &out,
+            });
+        }
+        Ok(out)
+    }
+}
+
+/// The grasp scene of a perceived scene: candidates come from the target's points, or from
+/// every point of a clustered object.
+fn grasp_scene(scene: &Scene, target: Option<&TargetSpec>) -> Result<GraspScene, PlanningError> {
+    let sample_from = match target {
+        Some(target) => scene.select_target(&target.target())?.indices,
+        None => (0..scene.points().len() as u32)
+            .filter(|&i| scene.labels().get(i as usize).is_some_and(Option::is_some))
+            .collect(),
+    };
+    let normals = scene.normals().iter().map(|n| n.into_inner()).collect();
+    let mut grasp_scene = GraspScene::new(
+        scene.points().to_vec(),
+        normals,
+        scene.labels().to_vec(),
+        scene.table().copied(),
+    )?;
+    grasp_scene.sample_from = Some(sample_from);
+    Ok(grasp_scene)
+}
+
+/// The first `wanted` grasps placed as the hand, and with `reach`, only those the arm reaches;
+/// also how many were dropped as unreachable.
+fn keep_reachable(
+    planned: Vec<PlannedGrasp>,
+    gripper: &Gripper,
+    reach: Option<&Reach>,
+    wanted: usize,
+) -> (Vec<GraspOut>, u32) {
+    // The robot's chain with this gripper's TCP, once per call.
+    let chain = reach.map(|reach| (reach, reach.tcp_chain(gripper)));
+    let mut grasps = Vec::new();
+    let mut unreachable = 0_u32;
+    for grasp in planned {
+        if grasps.len() >= wanted {
+            break;
+        }
+        let mut out = GraspOut::place(grasp, gripper);
+        if let Some((reach, chain)) = &chain {
+            match chain
+                .as_ref()
+                .and_then(|chain| reach.path(chain, &out.world_from_tcp))
+            {
+                Some(path) => out.reach = Some(path),
+                None => {
+                    unreachable += 1;
+                    continue;
+                }
+            }
+        }
+        grasps.push(out);
+    }
+    (grasps, unreachable)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_tcp_sits_behind_the_fingertips_with_tool_axes() {
+        let gripper = Gripper::franka_hand();
+        let grasp_from_tcp = grasp_from_tcp(&gripper, 0.03);
+        // Tool z is the approach (grasp x), tool y the closing axis (grasp y).
+        let z = grasp_from_tcp.rotation * nalgebra::Vector3::z();
+        let y = grasp_from_tcp.rotation * nalgebra::Vector3::y();
+        assert!((z - nalgebra::Vector3::x()).norm() < 1e-12);
+        assert!((y - nalgebra::Vector3::y()).norm() < 1e-12);
+        let origin = grasp_from_tcp * nalgebra::Point3::origin();
+        assert!((origin.x - f64::from(0.03 - gripper.tcp_to_fingertip)).abs() < 1e-9);
+    }
+}

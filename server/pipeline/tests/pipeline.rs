@@ -1,0 +1,146 @@
+//! The pipeline around the planner: the observer sees each call and changes nothing, settings
+//! are refused by field before any work, and reachability keeps only grasps with a smooth path.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+
+mod common;
+
+use std::sync::{Arc, Mutex};
+
+use graspd_pipeline::{
+    GraspSettings, Observer, PlanRecord, PlanningError, ReachSettings, RobotError,
+};
+use nalgebra::{Isometry3, Vector3};
+
+/// Remembers what each record held.
+#[derive(Default)]
+struct Recorder {
+    seen: Mutex<Vec<(usize, usize, usize)>>,
+}
+
+impl Observer for Recorder {
+    fn is_on(&self) -> bool {
+        true
+    }
+
+    fn observe(&self, record: &PlanRecord<'_>) {
+        self.seen.lock().unwrap().push((
+            record.input_in_world.len(),
+            record.scored.len(),
+            record.out.grasps.len(),
+        ));
+    }
+}
+
+fn frame() -> common::Rendered {
+    common::frame_of(vec![common::resting_box(0.02, 0.03, 0.025)], 0.4)
+}
+
+#[test]
+fn an_observer_sees_each_call_and_changes_nothing() {
+    let plain = common::pipeline().plan(common::request(frame())).unwrap();
+    let recorder = Arc::new(Recorder::default());
+    let observed = common::observed(Arc::clone(&recorder) as _)
+        .plan(common::request(frame()))
+        .unwrap();
+    let poses = |out: &graspd_pipeline::PlanOut| {
+        out.grasps
+            .iter()
+            .map(|g| (g.world_from_tcp, g.grasp.rank))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(poses(&plain), poses(&observed));
+    assert_eq!(plain.counts, observed.counts);
+    let seen = recorder.seen.lock().unwrap();
+    assert_eq!(seen.len(), 1);
+    let (input, scored, grasps) = seen[0];
+    assert_eq!(input, observed.perception.input_points);
+    assert_eq!(scored, observed.counts.candidates as usize);
+    assert_eq!(grasps, observed.grasps.len());
+}
+
+#[test]
+fn settings_out_of_bounds_are_refused_by_field() {
+    let mut request = common::request(frame());
+    request.grasp = GraspSettings {
+        friction: Some(3.0),
+        ..GraspSettings::default()
+    };
+    let err = common::pipeline().plan(request).unwrap_err();
+    assert!(matches!(
+        err,
+        PlanningError::Setting {
+            field: "grasp.friction",
+            ..
+        }
+    ));
+    let mut request = common::request(frame());
+    request.reach = Some(ReachSettings {
+        robot: "no-such-arm".into(),
+        ..ReachSettings::default()
+    });
+    let err = common::pipeline().plan(request).unwrap_err();
+    assert!(matches!(
+        err,
+        PlanningError::Robot(RobotError::Unknown { .. })
+    ));
+    assert!(
+        err.to_string()
+            .starts_with("reachability.robot: robot `no-such-arm`")
+    );
+}
+
+#[test]
+fn reachability_keeps_grasps_with_smooth_paths_only() {
+    let mut request = common::request(frame());
+    // A UR5e standing 0.45 m in front of the box.
+    request.reach = Some(ReachSettings {
+        robot: "ur5e".into(),
+        world_from_base: Some(Isometry3::translation(0.0, -0.45, 0.0)),
+        waypoints_per_segment: Some(4),
+        ..ReachSettings::default()
+    });
+    let out = common::pipeline().plan(request).unwrap();
+    assert!(!out.grasps.is_empty(), "{:?}", out.counts);
+    assert_eq!(out.counts.kept as usize, out.grasps.len());
+    assert!(
+        out.timings
+            .iter()
+            .any(|(stage, _)| *stage == "reachability")
+    );
+    let ur5e = common::robots().get("ur5e").unwrap();
+    for g in &out.grasps {
+        let reach = g
+            .reach
+            .as_ref()
+            .expect("a reachable grasp carries its path");
+        assert_eq!(reach.path.len(), 9);
+        assert_eq!(reach.grasp_index, 4);
+        for pair in reach.path.windows(2) {
+            let step = pair[0]
+                .as_slice()
+                .iter()
+                .zip(pair[1].as_slice())
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(step <= graspd_pipeline::reach::MAX_JOINT_STEP);
+        }
+        // The grasp configuration puts the TCP (on the flange, the gripper's offset) at the
+        // returned pose.
+        let chain = ur5e
+            .chain
+            .clone()
+            .with_tip_from_tcp(Isometry3::translation(
+                0.0,
+                0.0,
+                f64::from(out.gripper.flange_to_tcp),
+            ))
+            .unwrap();
+        let at = chain.fk(&reach.path[reach.grasp_index]);
+        let error = (at.translation.vector - reach.base_from_tcp.translation.vector).norm();
+        assert!(error < 1e-3, "TCP {error} m from its target");
+        // Lifting is straight up in the world.
+        let lift = chain.fk(reach.path.last().unwrap());
+        let up = lift.translation.vector - at.translation.vector;
+        assert!((up.normalize() - Vector3::z()).norm() < 1e-2, "{up:?}");
+    }
+}
