@@ -93,6 +93,33 @@ def test_the_answer_reports_the_gripper(client: Client, frame: DepthFrame) -> No
     assert all(g.width <= 0.05 + 1e-6 for g in custom.grasps)
 
 
+def test_every_grasp_says_how_to_execute_it(client: Client, frame: DepthFrame) -> None:
+    default = client.plan_grasps(**_depth_kwargs(frame), max_grasps=3)
+    custom = client.plan_grasps(**_depth_kwargs(frame), max_grasps=3, pregrasp_distance=0.05,
+                                lift_distance=0.3)
+    assert default.grasps and custom.grasps
+    for result, (approach_distance, lift_distance) in ((default, (0.10, 0.20)),
+                                                        (custom, (0.05, 0.30))):
+        assert result.gripper is not None
+        for g in result.grasps:
+            assert g.approach_distance == pytest.approx(approach_distance)
+            assert g.lift_distance == pytest.approx(lift_distance)
+            # The hand is checked, and so opened, at the gripper's full opening.
+            assert g.opening == pytest.approx(result.gripper.max_width)
+            approach = g.tcp_in_world[:3, 2]
+            np.testing.assert_allclose(g.pregrasp_tcp_in_world[:3, 3],
+                                       g.tcp_in_world[:3, 3] - approach * approach_distance,
+                                       atol=1e-9)
+            np.testing.assert_allclose(g.lift_tcp_in_world[:3, 3],
+                                       g.tcp_in_world[:3, 3] + [0, 0, lift_distance], atol=1e-9)
+            np.testing.assert_allclose(g.pregrasp_tcp_in_world[:3, :3], g.tcp_in_world[:3, :3],
+                                       atol=1e-12)
+    with pytest.raises(GraspdError) as err:
+        client.plan_grasps(**_depth_kwargs(frame), lift_distance=-0.1)
+    assert err.value.code == grpc.StatusCode.INVALID_ARGUMENT
+    assert err.value.details.startswith("motion.lift_distance")
+
+
 def test_same_request_same_answer(client: Client, frame: DepthFrame) -> None:
     a = client.plan_grasps(**_depth_kwargs(frame), seed=3)
     b = client.plan_grasps(**_depth_kwargs(frame), seed=3)

@@ -144,7 +144,12 @@ def _poses(matrices: npt.ArrayLike, name: str) -> list[geometry_pb2.Pose]:
 @dataclass(frozen=True)
 class Grasp:
     """One planned grasp. Poses are 4x4 matrices; the grasp frame has x = approach, y = closing
-    axis, origin centred between the fingers at the contacts' depth."""
+    axis, origin centred between the fingers at the contacts' depth.
+
+    How to execute it (world frame, TCP poses with tool z = the approach): open the hand to
+    ``opening`` (the opening the planner checked it at) at ``pregrasp_tcp_in_world``, move
+    ``approach_distance`` along the approach to ``tcp_in_world``, close, and lift
+    ``lift_distance`` up to ``lift_tcp_in_world``."""
 
     pose_in_world: npt.NDArray[np.float64]
     pose_in_camera: npt.NDArray[np.float64]
@@ -162,6 +167,11 @@ class Grasp:
     tcp_in_base: npt.NDArray[np.float64] | None
     joints: npt.NDArray[np.float64] | None
     path: npt.NDArray[np.float64] | None
+    pregrasp_tcp_in_world: npt.NDArray[np.float64]
+    approach_distance: float
+    opening: float
+    lift_tcp_in_world: npt.NDArray[np.float64]
+    lift_distance: float
 
 
 @dataclass(frozen=True)
@@ -263,6 +273,11 @@ def _grasp(g: grasps_pb2.Grasp) -> Grasp:
         tcp_in_base=matrix_from_pose(g.pose_in_base) if reach else None,
         joints=np.array(g.joints.positions) if reach else None,
         path=np.array([w.positions for w in g.path.waypoints]) if reach else None,
+        pregrasp_tcp_in_world=matrix_from_pose(g.pregrasp_tcp_in_world),
+        approach_distance=g.approach_distance,
+        opening=g.opening,
+        lift_tcp_in_world=matrix_from_pose(g.lift_tcp_in_world),
+        lift_distance=g.lift_distance,
     )
 
 
@@ -593,6 +608,8 @@ class Client:
         mask: npt.ArrayLike | None = None,
         robot: str | None = None,
         world_from_base: npt.ArrayLike | None = None,
+        pregrasp_distance: float = 0.0,
+        lift_distance: float = 0.0,
         timeout: float | None = None,
     ) -> PlanResult:
         """Ranked grasps from a cloud (``points``: (N, 3) metres, camera frame) or a depth image
@@ -601,6 +618,8 @@ class Client:
 
         ``workspace`` and ``box`` are [[xmin, ymin, zmin], [xmax, ymax, zmax]] in the world frame;
         ``approach`` (world frame) with ``max_approach_angle`` (radians) constrains the approach;
+        ``pregrasp_distance`` and ``lift_distance`` (metres; 0: the server's 0.10 and 0.20) set
+        the motion every grasp carries and, with a ``robot``, the path that must be reachable;
         ``robot`` with ``world_from_base`` keeps only reachable grasps and attaches joint paths.
         ``gripper`` is a built-in gripper's name or a :class:`GripperGeometry` of its own; the
         result's ``gripper`` is the one the server planned for.
@@ -654,6 +673,8 @@ class Client:
             a = np.asarray(approach, dtype=np.float64)
             request.grasp.approach_in_world.CopyFrom(geometry_pb2.Vector3(x=a[0], y=a[1], z=a[2]))
             request.grasp.max_approach_angle = max_approach_angle
+        request.motion.pregrasp_distance = pregrasp_distance
+        request.motion.lift_distance = lift_distance
         if robot is not None:
             request.reachability.robot = robot
             if world_from_base is not None:

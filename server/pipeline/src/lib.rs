@@ -4,8 +4,10 @@
 //! against their bounds ([`settings`]), the frame is decoded into a checked camera-frame cloud
 //! ([`frame`]), perception finds the table and the objects (`graspd-perception`), the planner
 //! samples, checks and ranks hand frames (`graspd-grasp`, with an optional learned
-//! [`Scorer`](graspd_grasp::Scorer)), and, when the request names a robot, only grasps the arm
-//! can reach along pre-grasp → grasp → lift are kept ([`reach`], `graspd-kinematics`). An
+//! [`Scorer`](graspd_grasp::Scorer)), every grasp gets the motion a cell executes — pre-grasp,
+//! grasp and lift poses and the opening to command ([`motion`]) — and, when the request names a
+//! robot, only grasps the arm can reach along that motion are kept ([`reach`],
+//! `graspd-kinematics`). An
 //! [`Observer`] (inspection) sees each call and never changes it.
 //!
 //! This crate knows nothing of gRPC, libtorch or rerun: the rpc layer turns protobuf into a
@@ -14,6 +16,7 @@
 
 pub mod error;
 pub mod frame;
+pub mod motion;
 pub mod observer;
 pub mod plan;
 pub mod reach;
@@ -22,11 +25,12 @@ pub mod settings;
 
 pub use error::PlanningError;
 pub use frame::{Frame, TargetSpec};
+pub use motion::{GraspMotion, MotionPoses};
 pub use observer::{Observer, PlanRecord, Unobserved};
 pub use plan::{GraspOut, Pipeline, PlanOut, PlanRequest, grasp_from_tcp};
-pub use reach::{GraspMotion, Reach, ReachOut};
+pub use reach::{Reach, ReachOut};
 pub use robots::{RegistryError, Robot, RobotError, RobotRegistry};
 pub use settings::{
-    ApproachSetting, CustomGripper, GraspSettings, GripperChoice, PerceptionSettings,
-    RankingChoice, ReachSettings,
+    ApproachSetting, CustomGripper, GraspSettings, GripperChoice, MotionSettings,
+    PerceptionSettings, RankingChoice, ReachSettings,
 };

@@ -14,10 +14,13 @@ use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 
 use crate::error::PlanningError;
 use crate::frame::{Frame, TargetSpec};
+use crate::motion::{GraspMotion, MotionPoses};
 use crate::observer::{Observer, PlanRecord};
 use crate::reach::{Reach, ReachOut};
 use crate::robots::RobotRegistry;
-use crate::settings::{GraspSettings, GripperChoice, PerceptionSettings, ReachSettings};
+use crate::settings::{
+    GraspSettings, GripperChoice, MotionSettings, PerceptionSettings, ReachSettings,
+};
 
 /// A PlanGrasps request in domain terms, as parsed from the wire: settings not yet checked.
 #[derive(Debug, Clone)]
@@ -36,6 +39,8 @@ pub struct PlanRequest {
     pub perception: PerceptionSettings,
     /// Sampling, constraints, suppression, count and order.
     pub grasp: GraspSettings,
+    /// The motion around each grasp.
+    pub motion: MotionSettings,
     /// Reachability, when a robot is named.
     pub reach: Option<ReachSettings>,
     /// Seed of every random choice (RANSAC, sampling, random ranking).
@@ -54,6 +59,10 @@ pub struct GraspOut {
     pub world_from_tcp: Isometry3<f64>,
     /// The flange in the world.
     pub world_from_flange: Isometry3<f64>,
+    /// The TCP's motion: pre-grasp, grasp, lift.
+    pub motion: MotionPoses,
+    /// The opening to command before closing, metres: the one the hand was checked at.
+    pub opening: f32,
     /// With reachability: the TCP in the base, the grasp configuration, and the path.
     pub reach: Option<ReachOut>,
 }
@@ -73,6 +82,8 @@ pub struct PlanOut {
     pub table: Option<Plane>,
     /// The ranking used.
     pub ranking: Ranking,
+    /// The motion around every grasp.
+    pub motion: GraspMotion,
     /// The gripper the grasps were checked for.
     pub gripper: Gripper,
     /// The camera in the world the call planned with (identity when the request gave none).
@@ -95,8 +106,8 @@ pub fn grasp_from_tcp(gripper: &Gripper, depth: f32) -> Isometry3<f64> {
 }
 
 impl GraspOut {
-    /// The grasp placed as `gripper`'s hand, not yet checked for reach.
-    fn place(grasp: PlannedGrasp, gripper: &Gripper) -> Self {
+    /// The grasp placed as `gripper`'s hand moving by `motion`, not yet checked for reach.
+    fn place(grasp: PlannedGrasp, gripper: &Gripper, motion: &GraspMotion) -> Self {
         let world_from_grasp: Isometry3<f64> = grasp.candidate.world_from_grasp.cast();
         let world_from_tcp = world_from_grasp * grasp_from_tcp(gripper, grasp.candidate.depth);
         let world_from_flange =
@@ -106,6 +117,9 @@ impl GraspOut {
             world_from_grasp,
             world_from_tcp,
             world_from_flange,
+            motion: motion.poses(&world_from_tcp),
+            // The placement check opens the hand fully (graspd_grasp::candidate::place).
+            opening: gripper.max_width,
             reach: None,
         }
     }
@@ -120,6 +134,7 @@ struct Call {
     gripper: Gripper,
     perception: PerceptionParams,
     params: PlanParams,
+    motion: GraspMotion,
     reach: Option<Reach>,
 }
 
@@ -184,6 +199,7 @@ impl Pipeline {
             request
                 .grasp
                 .resolve(request.workspace, request.seed, self.scorer.is_some())?;
+        let motion = request.motion.resolve()?;
         let reach = request
             .reach
             .as_ref()
@@ -199,6 +215,7 @@ impl Pipeline {
             gripper,
             perception,
             params,
+            motion,
             reach,
         })
     }
@@ -213,6 +230,7 @@ impl Pipeline {
             gripper,
             perception,
             mut params,
+            motion,
             reach,
         } = call;
         let cloud = frame.decode()?;
@@ -260,7 +278,8 @@ impl Pipeline {
         } = planning;
 
         let start = Instant::now();
-        let (grasps, unreachable) = keep_reachable(planned, &gripper, reach.as_ref(), wanted);
+        let (grasps, unreachable) =
+            keep_reachable(planned, &gripper, &motion, reach.as_ref(), wanted);
         if reach.is_some() {
             timings.push(("reachability", start.elapsed()));
         }
@@ -274,6 +293,7 @@ impl Pipeline {
             counts,
             table: scene.table().copied(),
             ranking: params.ranking,
+            motion,
             gripper,
             world_from_camera,
         };
@@ -315,6 +335,7 @@ fn grasp_scene(scene: &Scene, target: Option<&TargetSpec>) -> Result<GraspScene,
 fn keep_reachable(
     planned: Vec<PlannedGrasp>,
     gripper: &Gripper,
+    motion: &GraspMotion,
     reach: Option<&Reach>,
     wanted: usize,
 ) -> (Vec<GraspOut>, u32) {
@@ -326,11 +347,11 @@ fn keep_reachable(
         if grasps.len() >= wanted {
             break;
         }
-        let mut out = GraspOut::place(grasp, gripper);
+        let mut out = GraspOut::place(grasp, gripper, motion);
         if let Some((reach, chain)) = &chain {
             match chain
                 .as_ref()
-                .and_then(|chain| reach.path(chain, &out.world_from_tcp))
+                .and_then(|chain| reach.path(chain, &out.motion))
             {
                 Some(path) => out.reach = Some(path),
                 None => {

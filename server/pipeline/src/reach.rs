@@ -1,5 +1,5 @@
-//! Reachability of planned grasps: the arm's TCP moves pre-grasp → grasp → lift in straight
-//! segments, and a grasp is kept only when IK solves every waypoint with no joint jumping more
+//! Reachability of planned grasps: the arm's TCP moves along the grasp's motion, pre-grasp →
+//! grasp → lift, in straight segments, and a grasp is kept only when IK solves every waypoint with no joint jumping more
 //! than [`MAX_JOINT_STEP`] between neighbours (no branch flips on the way in or out).
 
 use std::sync::Arc;
@@ -7,8 +7,9 @@ use std::time::Duration;
 
 use graspd_grasp::Gripper;
 use graspd_kinematics::{Chain, IkMode, IkRequest, JointVector, SolutionSet, Tolerance};
-use nalgebra::{Isometry3, Translation3, Vector3};
+use nalgebra::Isometry3;
 
+use crate::motion::MotionPoses;
 use crate::robots::Robot;
 
 /// Largest joint step allowed between consecutive waypoints, radians.
@@ -27,27 +28,8 @@ pub const FIRST_WAYPOINT_BUDGET: Duration = Duration::from_millis(5);
 /// Time for IK of each later waypoint, seeded by the one before.
 pub const NEXT_WAYPOINT_BUDGET: Duration = Duration::from_millis(2);
 
-/// The motion around a grasp: where the hand comes from and where it takes the object.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GraspMotion {
-    /// Stand-off of the pre-grasp along −approach, metres.
-    pub pregrasp_distance: f64,
-    /// Lift along world +z after closing, metres.
-    pub lift_distance: f64,
-    /// Waypoints per straight segment.
-    pub waypoints_per_segment: usize,
-}
-
-impl Default for GraspMotion {
-    /// 10 cm in along the approach, 20 cm up, 10 waypoints a segment.
-    fn default() -> Self {
-        Self {
-            pregrasp_distance: 0.10,
-            lift_distance: 0.20,
-            waypoints_per_segment: 10,
-        }
-    }
-}
+/// Waypoints per straight segment of a path when the request does not say.
+pub const DEFAULT_WAYPOINTS: usize = 10;
 
 /// The reachability part of a request.
 #[derive(Debug, Clone)]
@@ -56,8 +38,8 @@ pub struct Reach {
     pub robot: Arc<Robot>,
     /// Its base in the world.
     pub world_from_base: Isometry3<f64>,
-    /// The motion each grasp must allow.
-    pub motion: GraspMotion,
+    /// Waypoints per straight segment.
+    pub waypoints_per_segment: usize,
 }
 
 /// The reachability answer for one grasp.
@@ -86,12 +68,17 @@ impl Reach {
             .ok()
     }
 
-    /// The joint path to a TCP pose in the world; `None` when a waypoint has no solution or
-    /// the path would jump.
+    /// The joint path along a grasp's motion; `None` when a waypoint has no solution or the
+    /// path would jump.
     #[must_use]
-    pub fn path(&self, chain: &Chain, world_from_tcp: &Isometry3<f64>) -> Option<ReachOut> {
-        let base_from_tcp = self.world_from_base.inverse() * world_from_tcp;
-        let (targets, grasp_index) = self.waypoints(&base_from_tcp);
+    pub fn path(&self, chain: &Chain, motion: &MotionPoses) -> Option<ReachOut> {
+        let base_from_world = self.world_from_base.inverse();
+        let base_from_tcp = base_from_world * motion.world_from_grasp;
+        let (targets, grasp_index) = self.waypoints(
+            &(base_from_world * motion.world_from_pregrasp),
+            &base_from_tcp,
+            &(base_from_world * motion.world_from_lift),
+        );
         let mut path: Vec<JointVector> = Vec::with_capacity(targets.len());
         for target in &targets {
             let joints = solve_waypoint(chain, target, path.last())?;
@@ -108,20 +95,18 @@ impl Reach {
     }
 
     /// The TCP targets in the base frame, pre-grasp first, and the grasp's index among them.
-    fn waypoints(&self, base_from_tcp: &Isometry3<f64>) -> (Vec<Isometry3<f64>>, usize) {
-        let approach_in_base = base_from_tcp.rotation * Vector3::z();
-        let up_in_base = self.world_from_base.inverse().rotation * Vector3::z();
-        let pre = translated(
-            base_from_tcp,
-            &(-approach_in_base * self.motion.pregrasp_distance),
-        );
-        let lift = translated(base_from_tcp, &(up_in_base * self.motion.lift_distance));
-        let n = self.motion.waypoints_per_segment.max(1);
+    fn waypoints(
+        &self,
+        pre: &Isometry3<f64>,
+        grasp: &Isometry3<f64>,
+        lift: &Isometry3<f64>,
+    ) -> (Vec<Isometry3<f64>>, usize) {
+        let n = self.waypoints_per_segment.max(1);
         let mut targets = Vec::with_capacity(2 * n + 1);
-        targets.push(pre);
-        targets.extend((1..=n).map(|i| pre.lerp_slerp(base_from_tcp, i as f64 / n as f64)));
+        targets.push(*pre);
+        targets.extend((1..=n).map(|i| pre.lerp_slerp(grasp, i as f64 / n as f64)));
         let grasp_index = targets.len() - 1;
-        targets.extend((1..=n).map(|i| base_from_tcp.lerp_slerp(&lift, i as f64 / n as f64)));
+        targets.extend((1..=n).map(|i| grasp.lerp_slerp(lift, i as f64 / n as f64)));
         (targets, grasp_index)
     }
 }
@@ -161,11 +146,4 @@ fn jumps(a: &JointVector, b: &JointVector) -> bool {
         .map(|(a, b)| (a - b).abs())
         .fold(0.0, f64::max);
     step > MAX_JOINT_STEP
-}
-
-fn translated(pose: &Isometry3<f64>, by: &Vector3<f64>) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::from(pose.translation.vector + by),
-        pose.rotation,
-    )
 }

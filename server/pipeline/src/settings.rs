@@ -12,7 +12,8 @@ use graspd_perception::{Aabb, PerceptionParams};
 use nalgebra::{Isometry3, Unit, Vector3};
 
 use crate::error::PlanningError;
-use crate::reach::{GraspMotion, Reach};
+use crate::motion::GraspMotion;
+use crate::reach::{DEFAULT_WAYPOINTS, Reach};
 use crate::robots::RobotRegistry;
 
 /// Most grasps a call may ask for.
@@ -313,17 +314,38 @@ impl GraspSettings {
     }
 }
 
-/// Reachability as given: the robot by name, its base in the world, and the motion.
+/// The motion around each grasp as given; `None`: the default of [`GraspMotion`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MotionSettings {
+    /// Stand-off of the pre-grasp back along the approach, metres.
+    pub pregrasp_distance: Option<f64>,
+    /// Lift along world +z, metres.
+    pub lift_distance: Option<f64>,
+}
+
+impl MotionSettings {
+    /// The motion, checked.
+    ///
+    /// # Errors
+    /// `motion.…` for a distance that is not positive.
+    pub fn resolve(&self) -> Result<GraspMotion, PlanningError> {
+        let defaults = GraspMotion::default();
+        Ok(GraspMotion {
+            pregrasp_distance: positive("motion.pregrasp_distance", self.pregrasp_distance)?
+                .unwrap_or(defaults.pregrasp_distance),
+            lift_distance: positive("motion.lift_distance", self.lift_distance)?
+                .unwrap_or(defaults.lift_distance),
+        })
+    }
+}
+
+/// Reachability as given: the robot by name, its base in the world, and the path's resolution.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct ReachSettings {
     /// The robot's name (see ListRobots).
     pub robot: String,
     /// The base in the world (`None`: the world frame).
     pub world_from_base: Option<Isometry3<f64>>,
-    /// Stand-off of the pre-grasp along −approach, metres.
-    pub pregrasp_distance: Option<f64>,
-    /// Lift along world +z, metres.
-    pub lift_distance: Option<f64>,
     /// Waypoints per straight segment (clamped to [`MAX_WAYPOINTS`]).
     pub waypoints_per_segment: Option<u32>,
 }
@@ -332,28 +354,15 @@ impl ReachSettings {
     /// The reachability check, with the robot looked up.
     ///
     /// # Errors
-    /// [`PlanningError::Robot`] for a robot not known; `reachability.…` for distances that are
-    /// not positive.
+    /// [`PlanningError::Robot`] for a robot not known.
     pub fn resolve(&self, robots: &RobotRegistry) -> Result<Reach, PlanningError> {
         let robot: Arc<_> = robots.lookup(&self.robot)?;
-        let defaults = GraspMotion::default();
         Ok(Reach {
             robot,
             world_from_base: self.world_from_base.unwrap_or_else(Isometry3::identity),
-            motion: GraspMotion {
-                pregrasp_distance: positive(
-                    "reachability.pregrasp_distance",
-                    self.pregrasp_distance,
-                )?
-                .unwrap_or(defaults.pregrasp_distance),
-                lift_distance: positive("reachability.lift_distance", self.lift_distance)?
-                    .unwrap_or(defaults.lift_distance),
-                waypoints_per_segment: self
-                    .waypoints_per_segment
-                    .map_or(defaults.waypoints_per_segment, |n| {
-                        n.min(MAX_WAYPOINTS) as usize
-                    }),
-            },
+            waypoints_per_segment: self
+                .waypoints_per_segment
+                .map_or(DEFAULT_WAYPOINTS, |n| n.min(MAX_WAYPOINTS) as usize),
         })
     }
 }
@@ -453,6 +462,32 @@ mod tests {
         .unwrap_err();
         assert!(
             err.to_string().starts_with("perception.voxel_size: "),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn motion_defaults_and_bounds() {
+        assert_eq!(
+            MotionSettings::default().resolve().unwrap(),
+            GraspMotion::default()
+        );
+        let motion = MotionSettings {
+            pregrasp_distance: Some(0.05),
+            lift_distance: None,
+        }
+        .resolve()
+        .unwrap();
+        assert_eq!(motion.pregrasp_distance, 0.05);
+        assert_eq!(motion.lift_distance, GraspMotion::default().lift_distance);
+        let err = MotionSettings {
+            lift_distance: Some(-0.1),
+            ..MotionSettings::default()
+        }
+        .resolve()
+        .unwrap_err();
+        assert!(
+            err.to_string().starts_with("motion.lift_distance: "),
             "{err}"
         );
     }

@@ -97,7 +97,6 @@ fn reachability_keeps_grasps_with_smooth_paths_only() {
         robot: "ur5e".into(),
         world_from_base: Some(Isometry3::translation(0.0, -0.45, 0.0)),
         waypoints_per_segment: Some(4),
-        ..ReachSettings::default()
     });
     let out = common::pipeline().plan(request).unwrap();
     assert!(!out.grasps.is_empty(), "{:?}", out.counts);
@@ -138,6 +137,16 @@ fn reachability_keeps_grasps_with_smooth_paths_only() {
         let at = chain.fk(&reach.path[reach.grasp_index]);
         let error = (at.translation.vector - reach.base_from_tcp.translation.vector).norm();
         assert!(error < 1e-3, "TCP {error} m from its target");
+        // The path starts at the pre-grasp the answer reports, 10 cm back along the approach.
+        let base_from_world = Isometry3::translation(0.0, 0.45, 0.0);
+        let pre = chain.fk(&reach.path[0]);
+        let reported = base_from_world * g.motion.world_from_pregrasp;
+        let error = (pre.translation.vector - reported.translation.vector).norm();
+        assert!(error < 1e-3, "pre-grasp {error} m from the reported one");
+        let back =
+            g.world_from_tcp.translation.vector - g.motion.world_from_pregrasp.translation.vector;
+        let approach = g.world_from_tcp.rotation * Vector3::z();
+        assert!((back - approach * 0.10).norm() < 1e-9);
         // Lifting is straight up in the world.
         let lift = chain.fk(reach.path.last().unwrap());
         let up = lift.translation.vector - at.translation.vector;

@@ -5,8 +5,9 @@
 use graspd_grasp::{GraspCounts, Gripper, Ranking};
 use graspd_perception::{Aabb, CameraIntrinsics, DepthEncoding, PerceptionCounts};
 use graspd_pipeline::{
-    ApproachSetting, CustomGripper, Frame, GraspOut, GraspSettings, GripperChoice,
-    PerceptionSettings, Pipeline, PlanOut, PlanRequest, RankingChoice, ReachSettings, TargetSpec,
+    ApproachSetting, CustomGripper, Frame, GraspMotion, GraspOut, GraspSettings, GripperChoice,
+    MotionSettings, PerceptionSettings, Pipeline, PlanOut, PlanRequest, RankingChoice,
+    ReachSettings, TargetSpec,
 };
 use nalgebra::{Isometry3, Point3, Vector3};
 use tonic::Status;
@@ -65,6 +66,7 @@ fn parse(request: pb::PlanGraspsRequest) -> Result<PlanRequest, Status> {
             max_grasps: given(request.max_grasps),
             ranking: ranking(request.ranking)?,
         },
+        motion: motion(request.motion, request.reachability.as_ref()),
         reach: request
             .reachability
             .filter(|r| !r.robot.is_empty())
@@ -179,14 +181,25 @@ fn ranking(value: i32) -> Result<RankingChoice, Status> {
     }
 }
 
+/// The motion: `motion` when given, else the distances the reachability message used to carry.
+fn motion(motion: Option<pb::GraspMotion>, reach: Option<&pb::Reachability>) -> MotionSettings {
+    let (pregrasp, lift) = match (motion, reach) {
+        (Some(m), _) => (m.pregrasp_distance, m.lift_distance),
+        (None, Some(r)) => (r.pregrasp_distance, r.lift_distance),
+        (None, None) => (0.0, 0.0),
+    };
+    MotionSettings {
+        pregrasp_distance: given(pregrasp),
+        lift_distance: given(lift),
+    }
+}
+
 fn reach(r: pb::Reachability) -> Result<ReachSettings, Status> {
     Ok(ReachSettings {
         world_from_base: optional_isometry(
             "reachability.world_from_base",
             r.world_from_base.as_ref(),
         )?,
-        pregrasp_distance: given(r.pregrasp_distance),
-        lift_distance: given(r.lift_distance),
         waypoints_per_segment: given(r.waypoints_per_segment),
         robot: r.robot,
     })
@@ -212,7 +225,7 @@ fn response(out: &PlanOut) -> pb::PlanGraspsResponse {
         grasps: out
             .grasps
             .iter()
-            .map(|g| grasp(g, &camera_from_world))
+            .map(|g| grasp(g, &out.motion, &camera_from_world))
             .collect(),
         timings: out
             .timings
@@ -238,7 +251,7 @@ fn response(out: &PlanOut) -> pb::PlanGraspsResponse {
     }
 }
 
-fn grasp(g: &GraspOut, camera_from_world: &Isometry3<f64>) -> pb::Grasp {
+fn grasp(g: &GraspOut, motion: &GraspMotion, camera_from_world: &Isometry3<f64>) -> pb::Grasp {
     let q = &g.grasp.quality;
     let c = &g.grasp.candidate;
     let camera_from_world_f32: Isometry3<f32> = camera_from_world.cast();
@@ -273,6 +286,11 @@ fn grasp(g: &GraspOut, camera_from_world: &Isometry3<f64>) -> pb::Grasp {
             waypoints: r.path.iter().map(joints).collect(),
             grasp_index: count(r.grasp_index),
         }),
+        pregrasp_tcp_in_world: Some(pose(&g.motion.world_from_pregrasp)),
+        approach_distance: motion.pregrasp_distance,
+        opening: f64::from(g.opening),
+        lift_tcp_in_world: Some(pose(&g.motion.world_from_lift)),
+        lift_distance: motion.lift_distance,
     }
 }
 

@@ -137,6 +137,14 @@ class GraspParams(_message.Message):
     nms_angle: float
     def __init__(self, num_samples: _Optional[int] = ..., friction: _Optional[float] = ..., approach_in_world: _Optional[_Union[_geometry_pb2.Vector3, _Mapping]] = ..., max_approach_angle: _Optional[float] = ..., min_points_in_hand: _Optional[int] = ..., nms_distance: _Optional[float] = ..., nms_angle: _Optional[float] = ...) -> None: ...
 
+class GraspMotion(_message.Message):
+    __slots__ = ("pregrasp_distance", "lift_distance")
+    PREGRASP_DISTANCE_FIELD_NUMBER: _ClassVar[int]
+    LIFT_DISTANCE_FIELD_NUMBER: _ClassVar[int]
+    pregrasp_distance: float
+    lift_distance: float
+    def __init__(self, pregrasp_distance: _Optional[float] = ..., lift_distance: _Optional[float] = ...) -> None: ...
+
 class Reachability(_message.Message):
     __slots__ = ("robot", "world_from_base", "pregrasp_distance", "lift_distance", "waypoints_per_segment")
     ROBOT_FIELD_NUMBER: _ClassVar[int]
@@ -152,7 +160,7 @@ class Reachability(_message.Message):
     def __init__(self, robot: _Optional[str] = ..., world_from_base: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., pregrasp_distance: _Optional[float] = ..., lift_distance: _Optional[float] = ..., waypoints_per_segment: _Optional[int] = ...) -> None: ...
 
 class PlanGraspsRequest(_message.Message):
-    __slots__ = ("point_cloud", "depth_image", "world_from_camera", "workspace_in_world", "object_id", "mask", "box_in_world", "gripper_name", "gripper_geometry", "perception", "grasp", "reachability", "ranking", "grasp_model", "max_grasps", "seed")
+    __slots__ = ("point_cloud", "depth_image", "world_from_camera", "workspace_in_world", "object_id", "mask", "box_in_world", "gripper_name", "gripper_geometry", "perception", "grasp", "reachability", "ranking", "grasp_model", "max_grasps", "seed", "motion")
     POINT_CLOUD_FIELD_NUMBER: _ClassVar[int]
     DEPTH_IMAGE_FIELD_NUMBER: _ClassVar[int]
     WORLD_FROM_CAMERA_FIELD_NUMBER: _ClassVar[int]
@@ -169,6 +177,7 @@ class PlanGraspsRequest(_message.Message):
     GRASP_MODEL_FIELD_NUMBER: _ClassVar[int]
     MAX_GRASPS_FIELD_NUMBER: _ClassVar[int]
     SEED_FIELD_NUMBER: _ClassVar[int]
+    MOTION_FIELD_NUMBER: _ClassVar[int]
     point_cloud: PointCloud
     depth_image: DepthImage
     world_from_camera: _geometry_pb2.Pose
@@ -185,7 +194,8 @@ class PlanGraspsRequest(_message.Message):
     grasp_model: str
     max_grasps: int
     seed: int
-    def __init__(self, point_cloud: _Optional[_Union[PointCloud, _Mapping]] = ..., depth_image: _Optional[_Union[DepthImage, _Mapping]] = ..., world_from_camera: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., workspace_in_world: _Optional[_Union[_geometry_pb2.Box3, _Mapping]] = ..., object_id: _Optional[int] = ..., mask: _Optional[_Union[ImageMask, _Mapping]] = ..., box_in_world: _Optional[_Union[_geometry_pb2.Box3, _Mapping]] = ..., gripper_name: _Optional[str] = ..., gripper_geometry: _Optional[_Union[GripperGeometry, _Mapping]] = ..., perception: _Optional[_Union[PerceptionParams, _Mapping]] = ..., grasp: _Optional[_Union[GraspParams, _Mapping]] = ..., reachability: _Optional[_Union[Reachability, _Mapping]] = ..., ranking: _Optional[_Union[Ranking, str]] = ..., grasp_model: _Optional[str] = ..., max_grasps: _Optional[int] = ..., seed: _Optional[int] = ...) -> None: ...
+    motion: GraspMotion
+    def __init__(self, point_cloud: _Optional[_Union[PointCloud, _Mapping]] = ..., depth_image: _Optional[_Union[DepthImage, _Mapping]] = ..., world_from_camera: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., workspace_in_world: _Optional[_Union[_geometry_pb2.Box3, _Mapping]] = ..., object_id: _Optional[int] = ..., mask: _Optional[_Union[ImageMask, _Mapping]] = ..., box_in_world: _Optional[_Union[_geometry_pb2.Box3, _Mapping]] = ..., gripper_name: _Optional[str] = ..., gripper_geometry: _Optional[_Union[GripperGeometry, _Mapping]] = ..., perception: _Optional[_Union[PerceptionParams, _Mapping]] = ..., grasp: _Optional[_Union[GraspParams, _Mapping]] = ..., reachability: _Optional[_Union[Reachability, _Mapping]] = ..., ranking: _Optional[_Union[Ranking, str]] = ..., grasp_model: _Optional[str] = ..., max_grasps: _Optional[int] = ..., seed: _Optional[int] = ..., motion: _Optional[_Union[GraspMotion, _Mapping]] = ...) -> None: ...
 
 class GraspScores(_message.Message):
     __slots__ = ("rank", "analytic", "learned", "epsilon", "gws_volume", "min_force_closure_friction")
@@ -212,7 +222,7 @@ class JointPath(_message.Message):
     def __init__(self, waypoints: _Optional[_Iterable[_Union[_kinematics_pb2.JointPositions, _Mapping]]] = ..., grasp_index: _Optional[int] = ...) -> None: ...
 
 class Grasp(_message.Message):
-    __slots__ = ("pose_in_camera", "pose_in_world", "pose_in_base", "width", "depth", "contact_a_in_camera", "contact_b_in_camera", "tcp_in_world", "flange_in_world", "scores", "object_id", "joints", "path")
+    __slots__ = ("pose_in_camera", "pose_in_world", "pose_in_base", "width", "depth", "contact_a_in_camera", "contact_b_in_camera", "tcp_in_world", "flange_in_world", "scores", "object_id", "joints", "path", "pregrasp_tcp_in_world", "approach_distance", "opening", "lift_tcp_in_world", "lift_distance")
     POSE_IN_CAMERA_FIELD_NUMBER: _ClassVar[int]
     POSE_IN_WORLD_FIELD_NUMBER: _ClassVar[int]
     POSE_IN_BASE_FIELD_NUMBER: _ClassVar[int]
@@ -226,6 +236,11 @@ class Grasp(_message.Message):
     OBJECT_ID_FIELD_NUMBER: _ClassVar[int]
     JOINTS_FIELD_NUMBER: _ClassVar[int]
     PATH_FIELD_NUMBER: _ClassVar[int]
+    PREGRASP_TCP_IN_WORLD_FIELD_NUMBER: _ClassVar[int]
+    APPROACH_DISTANCE_FIELD_NUMBER: _ClassVar[int]
+    OPENING_FIELD_NUMBER: _ClassVar[int]
+    LIFT_TCP_IN_WORLD_FIELD_NUMBER: _ClassVar[int]
+    LIFT_DISTANCE_FIELD_NUMBER: _ClassVar[int]
     pose_in_camera: _geometry_pb2.Pose
     pose_in_world: _geometry_pb2.Pose
     pose_in_base: _geometry_pb2.Pose
@@ -239,7 +254,12 @@ class Grasp(_message.Message):
     object_id: int
     joints: _kinematics_pb2.JointPositions
     path: JointPath
-    def __init__(self, pose_in_camera: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., pose_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., pose_in_base: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., width: _Optional[float] = ..., depth: _Optional[float] = ..., contact_a_in_camera: _Optional[_Union[_geometry_pb2.Vector3, _Mapping]] = ..., contact_b_in_camera: _Optional[_Union[_geometry_pb2.Vector3, _Mapping]] = ..., tcp_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., flange_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., scores: _Optional[_Union[GraspScores, _Mapping]] = ..., object_id: _Optional[int] = ..., joints: _Optional[_Union[_kinematics_pb2.JointPositions, _Mapping]] = ..., path: _Optional[_Union[JointPath, _Mapping]] = ...) -> None: ...
+    pregrasp_tcp_in_world: _geometry_pb2.Pose
+    approach_distance: float
+    opening: float
+    lift_tcp_in_world: _geometry_pb2.Pose
+    lift_distance: float
+    def __init__(self, pose_in_camera: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., pose_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., pose_in_base: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., width: _Optional[float] = ..., depth: _Optional[float] = ..., contact_a_in_camera: _Optional[_Union[_geometry_pb2.Vector3, _Mapping]] = ..., contact_b_in_camera: _Optional[_Union[_geometry_pb2.Vector3, _Mapping]] = ..., tcp_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., flange_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., scores: _Optional[_Union[GraspScores, _Mapping]] = ..., object_id: _Optional[int] = ..., joints: _Optional[_Union[_kinematics_pb2.JointPositions, _Mapping]] = ..., path: _Optional[_Union[JointPath, _Mapping]] = ..., pregrasp_tcp_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., approach_distance: _Optional[float] = ..., opening: _Optional[float] = ..., lift_tcp_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., lift_distance: _Optional[float] = ...) -> None: ...
 
 class StageTiming(_message.Message):
     __slots__ = ("stage", "duration_ms")

@@ -7,8 +7,8 @@ use bytes::Bytes;
 use graspd_perception::CameraIntrinsics;
 use graspd_perception::synthetic::{Primitive, SyntheticScene, look_at};
 use graspd_pipeline::{
-    Frame, GraspSettings, GripperChoice, Observer, PerceptionSettings, Pipeline, PlanRequest,
-    RobotRegistry, Unobserved,
+    Frame, GraspSettings, GripperChoice, MotionSettings, Observer, PerceptionSettings, Pipeline,
+    PlanRequest, RobotRegistry, Unobserved,
 };
 use nalgebra::{Isometry3, Point3};
 
@@ -61,6 +61,7 @@ pub fn request(rendered: Rendered) -> PlanRequest {
         gripper: GripperChoice::Default,
         perception: PerceptionSettings::default(),
         grasp: GraspSettings::default(),
+        motion: MotionSettings::default(),
         reach: None,
         seed: 0,
     }
