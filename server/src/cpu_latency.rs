@@ -20,7 +20,7 @@ pub enum CpuLatencyError {
     Open {
         /// The device.
         path: PathBuf,
-        /// Why.
+        /// The operating system's error (permission, no such device).
         source: std::io::Error,
     },
     /// The device refused the value.
@@ -30,7 +30,7 @@ pub enum CpuLatencyError {
         path: PathBuf,
         /// The limit asked for.
         limit_us: i32,
-        /// Why.
+        /// The operating system's error.
         source: std::io::Error,
     },
 }

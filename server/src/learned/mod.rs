@@ -27,7 +27,7 @@ pub enum LearnedError {
     Load {
         /// The file.
         path: std::path::PathBuf,
-        /// Why.
+        /// libtorch's or the manifest parser's message.
         reason: String,
     },
     /// Input of the wrong shape.

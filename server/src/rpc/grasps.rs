@@ -22,7 +22,8 @@ fn given<T: PartialEq + Default>(value: T) -> Option<T> {
     (value != T::default()).then_some(value)
 }
 
-/// PlanGrasps.
+/// PlanGrasps: the request parsed here, planned on the blocking pool (tens of milliseconds on a
+/// full frame), the answer converted back.
 pub async fn plan_grasps(
     pipeline: &Pipeline,
     request: pb::PlanGraspsRequest,

@@ -170,7 +170,7 @@ pub enum UnreachableReason {
 /// Diagnostics of an unreachable target.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Unreachable {
-    /// Why.
+    /// Which way the search ended without a solution.
     pub reason: UnreachableReason,
     /// The solver that tried.
     pub solver: SolverKind,
