@@ -10,7 +10,7 @@ use nalgebra::{Isometry3, Matrix3, Matrix6xX, Vector3, Vector6};
 use smallvec::SmallVec;
 
 use crate::chain::{Chain, JointVector};
-use crate::ik::{
+use crate::ik::request::{
     IkError, IkOutcome, IkRequest, IkSolution, InverseKinematicsSolver, SolutionSet, SolverKind,
     Tolerance, Unreachable, UnreachableReason,
 };

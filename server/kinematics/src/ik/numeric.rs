@@ -9,7 +9,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::chain::{Chain, JointLimits, JointVector};
-use crate::ik::{
+use crate::ik::request::{
     IkError, IkOutcome, IkRequest, IkSolution, InverseKinematicsSolver, SolverKind, Tolerance,
     Unreachable, UnreachableReason,
 };
