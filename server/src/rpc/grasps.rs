@@ -331,3 +331,121 @@ fn gripper_geometry(g: &Gripper) -> pb::GripperGeometry {
         tcp_to_fingertip: f64::from(g.tcp_to_fingertip),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use tonic::Code;
+
+    use super::*;
+
+    fn cloud() -> Option<wire::Input> {
+        Some(wire::Input::PointCloud(pb::PointCloud {
+            xyz: vec![0_u8; 12].into(),
+            ..Default::default()
+        }))
+    }
+
+    #[test]
+    fn zeros_of_the_wire_are_not_given() {
+        let request = parse(pb::PlanGraspsRequest {
+            input: cloud(),
+            grasp: Some(pb::GraspParams {
+                friction: 0.7,
+                ..Default::default()
+            }),
+            perception: Some(pb::PerceptionParams::default()),
+            ..Default::default()
+        })
+        .unwrap();
+        assert_eq!(request.grasp.friction, Some(0.7));
+        assert_eq!(request.grasp.num_samples, None);
+        assert_eq!(request.grasp.max_grasps, None);
+        assert_eq!(request.perception, PerceptionSettings::default());
+        assert_eq!(request.motion, MotionSettings::default());
+        assert_eq!(request.gripper, GripperChoice::Default);
+        assert!(request.world_from_camera.is_none() && request.reach.is_none());
+    }
+
+    #[test]
+    fn the_motion_comes_from_motion_or_else_from_reachability() {
+        let reachability = Some(pb::Reachability {
+            robot: "ur5e".into(),
+            pregrasp_distance: 0.05,
+            ..Default::default()
+        });
+        let old = parse(pb::PlanGraspsRequest {
+            input: cloud(),
+            reachability: reachability.clone(),
+            ..Default::default()
+        })
+        .unwrap();
+        assert_eq!(old.motion.pregrasp_distance, Some(0.05));
+        assert_eq!(old.reach.unwrap().robot, "ur5e");
+        let new = parse(pb::PlanGraspsRequest {
+            input: cloud(),
+            reachability,
+            motion: Some(pb::GraspMotion {
+                pregrasp_distance: 0.08,
+                lift_distance: 0.3,
+            }),
+            ..Default::default()
+        })
+        .unwrap();
+        assert_eq!(new.motion.pregrasp_distance, Some(0.08));
+        assert_eq!(new.motion.lift_distance, Some(0.3));
+    }
+
+    #[test]
+    fn unparseable_requests_name_the_field() {
+        let refused = |request: pb::PlanGraspsRequest| parse(request).unwrap_err();
+        let s = refused(pb::PlanGraspsRequest::default());
+        assert_eq!(s.code(), Code::InvalidArgument);
+        assert!(s.message().starts_with("input: missing"), "{}", s.message());
+        let s = refused(pb::PlanGraspsRequest {
+            input: cloud(),
+            ranking: 42,
+            ..Default::default()
+        });
+        assert_eq!(s.message(), "ranking: 42 is not a Ranking");
+        let s = refused(pb::PlanGraspsRequest {
+            input: Some(wire::Input::DepthImage(pb::DepthImage::default())),
+            ..Default::default()
+        });
+        assert_eq!(s.message(), "depth_image.intrinsics: missing");
+        let s = refused(pb::PlanGraspsRequest {
+            input: cloud(),
+            workspace_in_world: Some(pb::Box3 {
+                min: Some(pb::Vector3 {
+                    x: 1.0,
+                    y: 0.0,
+                    z: 0.0,
+                }),
+                max: Some(pb::Vector3::default()),
+            }),
+            ..Default::default()
+        });
+        assert_eq!(
+            s.message(),
+            "workspace_in_world: min must not exceed max on any axis"
+        );
+    }
+
+    #[test]
+    fn the_gripper_goes_back_on_the_wire_as_checked() {
+        let hand = Gripper::franka_hand();
+        let g = gripper_geometry(&hand);
+        assert_eq!(g.max_width, f64::from(hand.max_width));
+        assert_eq!(g.flange_to_tcp, f64::from(hand.flange_to_tcp));
+        assert_eq!(g.palm_length, f64::from(hand.palm_length));
+        let counts = counts(
+            &PerceptionCounts::default(),
+            &GraspCounts {
+                sampled: 5,
+                unreachable: 2,
+                kept: 1,
+                ..GraspCounts::default()
+            },
+        );
+        assert_eq!((counts.sampled, counts.unreachable, counts.kept), (5, 2, 1));
+    }
+}
