@@ -12,8 +12,10 @@ p = pytest.importorskip("pybullet")
 from graspd.sim._geometry import hull_mass_properties, random_rotation  # noqa: E402
 from graspd.sim.camera import (  # noqa: E402
     D435,
+    FIELD_DEPTH_SCALE_SIGMA,
     D435Options,
     SimulatedD435,
+    depth_scale_factor,
     look_at,
     sample_camera_pose,
 )
@@ -40,7 +42,14 @@ from graspd.sim.objects import (  # noqa: E402
     parse_index_range,
     random_urdfs,
 )
-from graspd.sim.scene import TABLE_TOP_Z, Scene, make_scene  # noqa: E402
+from graspd.sim.scene import (  # noqa: E402
+    PILE_WALL_HEIGHT,
+    TABLE_TOP_Z,
+    Scene,
+    SceneStyle,
+    make_scene,
+    release_pile,
+)
 from graspd.sim.trial import Failure, run_grasp_trial  # noqa: E402
 
 
@@ -145,6 +154,132 @@ def test_scenes_coexist_and_objects_can_be_removed() -> None:
         assert one.object_ids == []
         with pytest.raises(KeyError):
             one.remove_object(a.body_id)
+
+
+def test_drop_scenes_are_as_they_were() -> None:
+    """Our headline style (``drop``, the default) builds the same scene for a seed as before the
+    pile and packed styles came: values recorded from the code before that change."""
+    specs = random_urdfs("700-999") + hard_set(seed=7, count=100)
+    for style in (None, SceneStyle.DROP, "drop"):
+        kwargs = {} if style is None else {"style": style}
+        with make_scene(specs, seed=1234, count=5, **kwargs) as scene:
+            names = [scene.objects[b].name for b in scene.object_ids]
+            assert names == ["hard/096-cylinder-standing", "hard/093-plate", "random_urdfs/851",
+                             "hard/087-sphere", "random_urdfs/768"]
+            positions = [scene.world_from_object(b)[:3, 3] for b in scene.object_ids]
+            np.testing.assert_allclose(positions, [
+                [-0.114573, -0.077473, 0.043733], [0.109086, 0.109127, 0.004509],
+                [0.111119, -0.131958, 0.064012], [-0.018315, 0.009779, 0.029794],
+                [-0.094391, 0.132865, 0.034067]], atol=2e-6)
+            assert scene.walls == []
+            frame = SimulatedD435(scene.client_id).capture(
+                sample_camera_pose(np.random.default_rng(5)), seed=9)
+            # The default D435 model (no depth-scale factor): the same noisy frame as before.
+            assert frame.depth_scale == 1.0
+            assert int(frame.valid.sum()) == 275697
+            assert int(frame.depth_mm.astype(np.int64).sum()) == 184212552
+
+
+def _footprint(scene: Scene, body_id: int) -> np.ndarray:
+    """max |x|, |y| of the object's collision vertices."""
+    return np.abs(scene.points_in_world(body_id)[:, :2]).max(axis=0)
+
+
+def test_pile_scenes_fill_a_box_that_is_then_removed() -> None:
+    specs = random_urdfs("700-999") + hard_set(seed=7, count=100)
+    spread = []
+    for seed in (0, 1, 2):
+        with make_scene(specs, seed=seed, count=5, style="pile", release=False) as scene:
+            # Before release: four walls around a 20 × 20 cm square, every object inside it.
+            assert len(scene.walls) == 4
+            assert len(scene.objects) == 5
+            for body_id in scene.object_ids:
+                assert np.all(_footprint(scene, body_id) <= 0.1 + 3e-3), scene.objects[body_id]
+                assert scene.on_table(body_id)
+            for wall in scene.walls:
+                lo, hi = p.getAABB(wall, physicsClientId=scene.client_id)
+                assert hi[2] >= PILE_WALL_HEIGHT - 1e-3
+                # the inner face of each wall lies on the square's edge
+                inner = min(np.abs(lo[:2]).min(), np.abs(hi[:2]).min())
+                assert inner == pytest.approx(0.1, abs=2e-3)
+            before = {b: scene.world_from_object(b) for b in scene.object_ids}
+            # Stacked: something rests on something else (a pile, not a layer).
+            assert max(scene.lowest_point_z(b) for b in scene.object_ids) > 0.01
+            walls = list(scene.walls)
+            release_pile(scene)
+            # After: the box is gone from the physics client, the objects spilled and rest on
+            # the table, none outside the kept square.
+            assert scene.walls == []
+            bodies = {p.getBodyUniqueId(i, physicsClientId=scene.client_id)
+                      for i in range(p.getNumBodies(physicsClientId=scene.client_id))}
+            assert bodies == {scene.table_id, *scene.object_ids}
+            assert not bodies & set(walls)
+            for body_id in scene.object_ids:
+                assert scene.on_table(body_id)
+                assert np.all(np.abs(scene.world_from_object(body_id)[:2, 3]) <= 0.25)
+            moved = [np.linalg.norm(scene.world_from_object(b)[:3, 3] - before[b][:3, 3])
+                     for b in scene.object_ids]
+            assert max(moved) > 0.005  # leaning objects fell when the walls went
+            spread.append(max(_footprint(scene, b).max() for b in scene.object_ids))
+    assert max(spread) > 0.1  # some object spilled beyond the box
+    # The same seed builds the same pile (release included).
+    with make_scene(specs, seed=0, count=5, style="pile") as one, \
+            make_scene(specs, seed=0, count=5, style="pile") as two:
+        assert [one.objects[b].name for b in one.object_ids] == \
+            [two.objects[b].name for b in two.object_ids]
+        for a, b in zip(one.object_ids, two.object_ids, strict=True):
+            np.testing.assert_array_equal(one.world_from_object(a), two.world_from_object(b))
+
+
+def test_pile_orientations_are_random_even_for_upright_specs() -> None:
+    spec = ObjectSpec("standing", ObjectSet.HARD,
+                      primitive=Primitive(PrimitiveKind.CYLINDER, (0.02, 0.08, 0.0)),
+                      placement=Placement.UPRIGHT)
+    with Scene(seed=3) as scene:
+        tilts = [np.degrees(np.arccos(scene.orientation(spec, Placement.RANDOM)[2, 2]))
+                 for _ in range(200)]
+        upright = [scene.orientation(spec)[2, 2] for _ in range(20)]
+    assert np.median(tilts) == pytest.approx(90.0, abs=15.0)  # uniform: median tilt 90°
+    np.testing.assert_allclose(upright, 1.0, atol=1e-12)
+
+
+def _min_gap(scene: Scene, a: int, b: int) -> float:
+    points = p.getClosestPoints(a, b, 0.05, physicsClientId=scene.client_id)
+    return min((c[8] for c in points), default=0.05)
+
+
+def test_packed_scenes_stand_objects_upright_and_apart() -> None:
+    # The protocol's set: five objects that do not touch, centres in the 20 × 20 cm square.
+    specs = random_urdfs("700-999") + hard_set(seed=7, count=100)
+    for seed in (0, 1, 2, 3):
+        with make_scene(specs, seed=seed, count=5, style="packed") as scene:
+            ids = scene.object_ids
+            assert len(ids) == 5
+            p.performCollisionDetection(physicsClientId=scene.client_id)
+            for i, a in enumerate(ids):
+                assert scene.on_table(a)
+                assert scene.lowest_point_z(a) == pytest.approx(TABLE_TOP_Z, abs=3e-3)
+                assert not scene.touching(a)
+                for b in ids[i + 1 :]:
+                    assert not p.getContactPoints(a, b, physicsClientId=scene.client_id)
+                    assert _min_gap(scene, a, b) > 0.002
+    # Upright: each object in its rest orientation, turned about the vertical only.
+    shapes = [Primitive(PrimitiveKind.BOX, (0.05, 0.03, 0.07)),
+              Primitive(PrimitiveKind.CYLINDER, (0.025, 0.09, 0.0)),
+              Primitive(PrimitiveKind.PLATE, (0.08, 0.06, 0.006)),
+              Primitive(PrimitiveKind.RING, (0.03, 0.008, 0.0)),
+              Primitive(PrimitiveKind.BOX, (0.04, 0.04, 0.04))]
+    upright = [ObjectSpec(f"u{i}", ObjectSet.HARD, primitive=shape)
+               for i, shape in enumerate(shapes)]
+    with make_scene(upright, seed=5, count=5, style=SceneStyle.PACKED) as scene:
+        assert len(scene.objects) == 5
+        yaws = []
+        for body_id in scene.object_ids:
+            rotation = scene.world_from_object(body_id)[:3, :3]
+            assert rotation[2, 2] > np.cos(np.radians(2.0)), scene.objects[body_id].name
+            yaws.append(np.arctan2(rotation[1, 0], rotation[0, 0]))
+            assert np.all(_footprint(scene, body_id) <= 0.1 + 0.06)
+        assert np.ptp(yaws) > 0.5  # random turns about the vertical
 
 
 def test_every_named_and_hard_object_rests_on_the_table() -> None:
@@ -259,6 +394,42 @@ def test_noise_model_and_quantisation(tower: tuple[Scene, int]) -> None:
                                atol=1e-3)
     np.testing.assert_array_equal(camera.capture(_overhead(), seed=1).depth_mm, frame.depth_mm)
     assert not np.array_equal(camera.capture(_overhead(), seed=2).depth_mm, frame.depth_mm)
+
+
+def test_depth_scale_factor_statistics() -> None:
+    factors = np.array([depth_scale_factor(seed, 0.03) for seed in range(20_000)])
+    assert abs(factors.mean() - 1.0) < 0.0015  # 7 standard errors
+    assert factors.std() == pytest.approx(0.03, rel=0.03)
+    assert FIELD_DEPTH_SCALE_SIGMA == 0.03
+    assert depth_scale_factor(11, 0.03) == depth_scale_factor(11, 0.03)  # seeded
+    assert depth_scale_factor(11, 0.0) == 1.0
+    assert D435Options().depth_scale_sigma == 0.0  # off in the default model
+    with pytest.raises(ValueError, match="depth_scale_sigma"):
+        depth_scale_factor(0, -0.01)
+
+
+def test_depth_scales_by_the_frame_factor(tower: tuple[Scene, int]) -> None:
+    scene, _ = tower
+    ideal = SimulatedD435(scene.client_id).ideal_depth(_overhead())
+    options = D435Options(noise_coefficient=0.0, depth_scale_sigma=0.03, baseline=0.0)
+    camera = SimulatedD435(scene.client_id, options=options)
+    scales = []
+    for seed in (1, 2, 3):
+        frame = camera.capture(_overhead(), seed=seed)
+        scale = frame.depth_scale
+        assert scale == depth_scale_factor(seed, 0.03) != 1.0
+        valid = frame.valid
+        assert valid.sum() > 250_000
+        np.testing.assert_array_equal(frame.depth_mm[valid], np.rint(ideal[valid] * scale * 1000))
+        scales.append(scale)
+    assert len(set(scales)) == 3  # one factor per frame
+    # The whole cloud moves with the factor: the table 0.6 m away reads 0.6·s.
+    frame = camera.capture(_overhead(), seed=1)
+    table = frame.valid & (np.abs(ideal - 0.6) < 1e-4)
+    assert np.median(frame.depth_m[table]) == pytest.approx(0.6 * frame.depth_scale, abs=1e-3)
+    # noise=False leaves the factor out; the default model never applies one.
+    assert camera.capture(_overhead(), seed=1, noise=False).depth_scale == 1.0
+    assert SimulatedD435(scene.client_id).capture(_overhead(), seed=1).depth_scale == 1.0
 
 
 def test_range_limits(tower: tuple[Scene, int]) -> None:

@@ -4,6 +4,11 @@
 per ranking::
 
     graspd-eval grasps --objects 700-999+hard --trials 300 --ranking all --clutter 5 --seed 7
+
+and the field's clutter-removal protocol beside it (pile or packed scenes, the field's round
+rule, GSR and DR, depth noise with a per-frame depth-scale factor)::
+
+    graspd-eval grasps --scene pile --noise --objects 700-999+hard --clutter 5 --trials 100
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from pathlib import Path
 __all__ = ["main"]
 
 RANKINGS = ("analytic", "random", "learned")
+SCENE_STYLES = ("drop", "pile", "packed")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -37,6 +43,18 @@ def _parser() -> argparse.ArgumentParser:
                    help="attempts per scene (default 8 in clutter, 1 for single objects)")
     g.add_argument("--num-samples", type=int, default=0,
                    help="candidate draw of PlanGrasps (default: the server's)")
+    g.add_argument("--scene", choices=SCENE_STYLES, default="drop",
+                   help="scene style: 'drop' (ours: dropped one by one into a 30x30 cm area, "
+                        "attempts until clear or --max-attempts), 'pile' (random orientations "
+                        "dropped into a 20x20 cm box that is then removed) or 'packed' (upright, "
+                        "none touching); pile and packed follow the field's round rule (stop "
+                        "when clear, on no grasp, or after 2 failures in a row) and also report "
+                        "GSR and DR (default drop)")
+    g.add_argument("--noise", action="store_true",
+                   help="add a per-frame depth-scale factor (mean 1, sigma "
+                        "--depth-scale-sigma) to the D435 depth model (default off)")
+    g.add_argument("--depth-scale-sigma", type=float, default=0.03,
+                   help="sigma of the depth-scale factor with --noise (default 0.03)")
     g.add_argument("--server-binary", type=Path, default=None,
                    help="start this graspd binary (default: the repository's build)")
     g.add_argument("--address", default=None,
@@ -47,9 +65,21 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _check(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    if args.scene != "drop":
+        if args.retries:
+            parser.error("--retries: the field's round rule (--scene pile/packed) executes one "
+                         "grasp per attempt")
+        if args.max_attempts is not None:
+            parser.error("--max-attempts: the field's round rule (--scene pile/packed) decides "
+                         "when a round stops")
+    if args.depth_scale_sigma < 0.0:
+        parser.error("--depth-scale-sigma: expected >= 0")
+
+
 def _grasps(args: argparse.Namespace) -> int:
     from graspd.client import Client
-    from graspd.eval.grasps import HEADER, EvalConfig, evaluate, stderr_progress, summarise
+    from graspd.eval.grasps import EvalConfig, evaluate, header, stderr_progress, summarise
     from graspd.process import ServerProcess
 
     if args.ranking == "all":
@@ -60,7 +90,9 @@ def _grasps(args: argparse.Namespace) -> int:
         rankings = (args.ranking, "random")  # the baseline runs alongside, on the same scenes
     config = EvalConfig(objects=args.objects, clutter=args.clutter, attempts=args.trials,
                         rankings=rankings, seed=args.seed, retries=args.retries,
-                        max_attempts=args.max_attempts, num_samples=args.num_samples)
+                        max_attempts=args.max_attempts, num_samples=args.num_samples,
+                        scene=args.scene, noise=args.noise,
+                        depth_scale_sigma=args.depth_scale_sigma)
     progress = None if args.quiet else stderr_progress
     if args.address is not None:
         with Client(args.address) as client:
@@ -69,9 +101,14 @@ def _grasps(args: argparse.Namespace) -> int:
         with ServerProcess(binary=args.server_binary) as server, server.client() as client:
             records = evaluate(client, config, progress=progress)
     rows = summarise(records, config)
-    print(f"grasp success, clutter {config.clutter}, objects {config.objects}, seed "
-          f"{config.seed}, retries {config.retries}")
-    print(HEADER)
+    title = (f"grasp success, clutter {config.clutter}, objects {config.objects}, seed "
+             f"{config.seed}, retries {config.retries}")
+    if config.field_rule or config.noise:
+        title += f", scene {config.scene}"
+        if config.noise:
+            title += f", depth-scale sigma {config.depth_scale_sigma:g}"
+    print(title)
+    print(header(config))
     for row in rows:
         print(row.human())
     lines = [json.dumps(row.row, sort_keys=False) for row in rows]
@@ -85,8 +122,10 @@ def _grasps(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
     if args.command == "grasps":
+        _check(parser, args)
         return _grasps(args)
     return 2  # pragma: no cover - argparse refuses unknown commands
 

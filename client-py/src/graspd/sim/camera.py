@@ -13,6 +13,13 @@ The depth model of the D435 (PROTOCOLS §2, :class:`D435Options`): σ(z) = 0.001
 noise, 1 mm quantisation (the uint16 millimetre stream), no depth outside 0.1–3 m, and no depth
 where the second imager, 50 mm along the camera's +x axis, cannot see the point (the stereo
 shadow beside near edges, and the band at the left of the image the second imager does not see).
+
+On top of it, for the field's clutter-removal runs (PROTOCOLS §2), an optional per-frame
+**depth-scale factor** (``D435Options.depth_scale_sigma``, off by default): every depth of a frame
+is multiplied by one factor s ~ N(1, σ²) drawn from the frame's seed
+(:func:`depth_scale_factor`), as a real camera's depth calibration bias shifts the whole cloud
+(σ = 3 % moves it by ~2 cm at 0.6 m). The factor has its own stream of the seed, so turning it
+on leaves the per-pixel noise draws as they were.
 """
 
 from __future__ import annotations
@@ -27,11 +34,13 @@ from graspd.sim._geometry import transform_points
 
 __all__ = [
     "D435",
+    "FIELD_DEPTH_SCALE_SIGMA",
     "D435Options",
     "DepthFrame",
     "Intrinsics",
     "SimulatedD435",
     "depth_from_buffer",
+    "depth_scale_factor",
     "look_at",
     "projection_matrix",
     "render_depth",
@@ -81,6 +90,26 @@ class D435Options:
     near: float = 0.05
     far: float = 5.0
     """Clipping planes of the renderer (m)."""
+    depth_scale_sigma: float = 0.0
+    """σ of the per-frame multiplicative depth-scale factor (mean 1); 0 turns it off. The
+    field's protocol uses :data:`FIELD_DEPTH_SCALE_SIGMA` (3 %)."""
+
+
+FIELD_DEPTH_SCALE_SIGMA = 0.03
+"""σ of the depth-scale factor in the field's clutter-removal runs (PROTOCOLS §2)."""
+_SCALE_STREAM = 0x5CA1E
+"""Second word of the depth-scale factor's seed (keeps it apart from the per-pixel noise)."""
+
+
+def depth_scale_factor(seed: int, sigma: float) -> float:
+    """The depth-scale factor of the frame drawn with ``seed``: 1 + σ·N(0, 1) (exactly 1 for
+    σ = 0), from a stream of its own (the per-pixel noise of the same seed is independent)."""
+    if sigma < 0.0:
+        raise ValueError(f"depth_scale_sigma: expected >= 0, got {sigma}")
+    if sigma == 0.0:
+        return 1.0
+    return float(1.0 + sigma * np.random.default_rng([seed, _SCALE_STREAM]).normal())
+
 
 
 @dataclass
@@ -99,6 +128,8 @@ class DepthFrame:
     rgb: npt.NDArray[np.uint8] | None = None
     segmentation: npt.NDArray[np.int32] | None = field(default=None, repr=False)
     depth_unit: float = 0.001
+    depth_scale: float = 1.0
+    """The depth-scale factor the frame's depths were multiplied by (1 when off)."""
 
     @property
     def depth_m(self) -> npt.NDArray[np.float32]:
@@ -230,7 +261,11 @@ class SimulatedD435:
 
     def capture(self, world_from_camera: npt.ArrayLike, *, seed: int = 0, rgb: bool = False,
                 noise: bool = True, invalid: bool = True) -> DepthFrame:
-        """Render one frame from ``world_from_camera`` (noise drawn from ``seed``)."""
+        """Render one frame from ``world_from_camera`` (noise drawn from ``seed``).
+
+        With ``noise``: the per-pixel noise and, if ``depth_scale_sigma`` > 0, the frame's
+        depth-scale factor (applied to the true depth before the per-pixel noise; the valid
+        range is judged on the true depth, as the sensor sees it)."""
         o = self.options
         k = self.intrinsics
         pose = np.asarray(world_from_camera, dtype=np.float64)
@@ -242,6 +277,9 @@ class SimulatedD435:
             if o.baseline > 0.0:
                 missing |= self._hidden_from_second_imager(pose, depth)
         z = np.where(missing, 0.0, depth)
+        scale = depth_scale_factor(seed, o.depth_scale_sigma) if noise else 1.0
+        if scale != 1.0:
+            z = z * scale
         if noise and o.noise_coefficient > 0.0:
             rng = np.random.default_rng(seed)
             z = z + rng.normal(size=z.shape) * (o.noise_coefficient * z * z)
@@ -249,7 +287,7 @@ class SimulatedD435:
         mm[missing | (mm < 1)] = 0
         depth_mm = np.clip(mm, 0, np.iinfo(np.uint16).max).astype(np.uint16)
         return DepthFrame(depth_mm=depth_mm, intrinsics=k, world_from_camera=pose, rgb=image,
-                          segmentation=seg, depth_unit=o.depth_unit)
+                          segmentation=seg, depth_unit=o.depth_unit, depth_scale=scale)
 
     def _hidden_from_second_imager(self, world_from_camera: FloatArray,
                                    depth: FloatArray) -> npt.NDArray[np.bool_]:

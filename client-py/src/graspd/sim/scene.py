@@ -12,6 +12,7 @@ carry a friction of 1.0 and the fingers 0.5: finger–object contacts see μ = 0
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -31,11 +32,15 @@ from graspd.sim._urdf import build_urdf_object, cylinder_points
 from graspd.sim.objects import ObjectSpec, Placement, Primitive, PrimitiveKind
 
 __all__ = [
+    "PACKED_CLEARANCE",
+    "PILE_WALL_HEIGHT",
     "TABLE_TOP_Z",
     "Physics",
     "Scene",
     "SceneObject",
+    "SceneStyle",
     "make_scene",
+    "release_pile",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -130,6 +135,8 @@ class Scene:
                          rollingFriction=ph.table_rolling_friction,
                          spinningFriction=ph.table_rolling_friction, physicsClientId=cid)
         self.objects: dict[int, SceneObject] = {}
+        self.walls: list[int] = []
+        """Static walls on the table (the pile style's box while it stands)."""
 
     # -- lifetime --------------------------------------------------------------------------
 
@@ -147,34 +154,102 @@ class Scene:
 
     # -- objects ---------------------------------------------------------------------------
 
+    def orientation(self, spec: ObjectSpec, placement: Placement | None = None) -> FloatArray:
+        """A rotation drawn from the scene's generator: uniform for :attr:`Placement.RANDOM`, the
+        spec's rest orientation turned about the vertical for :attr:`Placement.UPRIGHT`.
+
+        ``placement`` overrides the spec's own (the pile style drops everything at random, the
+        packed style stands everything upright).
+        """
+        how = spec.placement if placement is None else placement
+        if how is Placement.UPRIGHT:
+            yaw = float(self.rng.uniform(-np.pi, np.pi))
+            rest: FloatArray = np.array(p.getMatrixFromQuaternion(
+                p.getQuaternionFromEuler(spec.rest_rpy)), dtype=np.float64).reshape(3, 3)
+            c, s = np.cos(yaw), np.sin(yaw)
+            turn: FloatArray = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            return turn @ rest
+        return random_rotation(self.rng)
+
     def add_object(self, spec: ObjectSpec, *, xy: tuple[float, float] = (0.0, 0.0),
-                   settle: bool = True) -> SceneObject:
+                   settle: bool = True, placement: Placement | None = None) -> SceneObject:
         """Drop ``spec`` at ``xy`` (world, m), 1–2 cm above whatever is below it.
 
         The orientation is drawn from the scene's generator (uniform, or upright with a random
-        turn about z, as the spec says). With ``settle`` the scene then settles.
+        turn about z, as the spec says or ``placement`` overrides). With ``settle`` the scene
+        then settles.
         """
-        rng = self.rng
-        if spec.placement is Placement.UPRIGHT:
-            yaw = float(rng.uniform(-np.pi, np.pi))
-            rest = np.array(p.getMatrixFromQuaternion(
-                p.getQuaternionFromEuler(spec.rest_rpy))).reshape(3, 3)
-            c, s = np.cos(yaw), np.sin(yaw)
-            rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ rest
+        rotation = self.orientation(spec, placement)
+        body_id, points, mass = self._new_body(spec)
+        lo, hi = _extent(points, rotation)
+        centre = np.asarray(xy, dtype=np.float64)
+        support = self._support_height(centre + lo[:2], centre + hi[:2])
+        return self._drop(spec, body_id, points, mass, rotation, xy, support, settle=settle)
+
+    def add_object_within(self, spec: ObjectSpec, half: float, *,
+                          placement: Placement | None = None,
+                          settle: bool = True) -> SceneObject:
+        """Drop ``spec`` at a uniform position that keeps its footprint inside the square
+        ``|x|, |y| <= half`` (centred if it does not fit), 1–2 cm above whatever is below it."""
+        rotation = self.orientation(spec, placement)
+        body_id, points, mass = self._new_body(spec)
+        lo, hi = _extent(points, rotation)
+        xy = _position_within(self.rng, lo[:2], hi[:2], half)
+        centre = np.asarray(xy)
+        support = self._support_height(centre + lo[:2], centre + hi[:2])
+        return self._drop(spec, body_id, points, mass, rotation, xy, support, settle=settle)
+
+    def add_object_apart(self, spec: ObjectSpec, half: float, *, clearance: float = 0.01,
+                         tries: int = 50, placement: Placement | None = Placement.UPRIGHT,
+                         ) -> SceneObject | None:
+        """Stand ``spec`` on the table, its centre in ``|x|, |y| <= half``, at least ``clearance``
+        (m) from every other object, drop it from 1–2 cm and let it settle.
+
+        Positions are drawn uniformly until one is clear, at most ``tries`` times. Returns
+        ``None``, and leaves the scene without it, when no position was clear or the object
+        touches another once it has settled.
+        """
+        rotation = self.orientation(spec, placement)
+        body_id, points, mass = self._new_body(spec)
+        lo, _ = _extent(points, rotation)
+        gap = float(self.rng.uniform(*self.physics.drop_height))
+        for _ in range(tries):
+            x, y = self.rng.uniform(-half, half, size=2)
+            xy = (float(x), float(y))
+            self._pose(body_id, rotation, lo, xy, TABLE_TOP_Z + gap)
+            if not any(self._near(body_id, other, clearance) for other in self.objects):
+                break
         else:
-            rotation = random_rotation(rng)
+            p.removeBody(body_id, physicsClientId=self.client_id)
+            return None
+        obj = SceneObject(body_id, spec, mass, points)
+        self.objects[body_id] = obj
+        self.settle()
+        if self.touching(body_id):
+            self.remove_object(body_id)
+            return None
+        return obj
+
+    def _new_body(self, spec: ObjectSpec) -> tuple[int, FloatArray, float]:
         body_id, points = self._build(spec)
-        mass = self._set_mass(body_id, points)
-        rotated = points @ rotation.T
-        lo, hi = rotated.min(axis=0), rotated.max(axis=0)
-        support = self._support_height(np.asarray(xy) + lo[:2], np.asarray(xy) + hi[:2])
-        gap = float(rng.uniform(*self.physics.drop_height))
+        return body_id, points, self._set_mass(body_id, points)
+
+    def _pose(self, body_id: int, rotation: FloatArray, lo: FloatArray,
+              xy: tuple[float, float], bottom_z: float) -> None:
+        """Put a body with ``rotation`` at ``xy``, its lowest point (``lo[2]``) at ``bottom_z``."""
         pose = np.eye(4)
         pose[:3, :3] = rotation
-        pose[:3, 3] = [xy[0], xy[1], support + gap - lo[2]]
+        pose[:3, 3] = [xy[0], xy[1], bottom_z - lo[2]]
         position, quaternion = position_quaternion_from_matrix(pose)
         p.resetBasePositionAndOrientation(body_id, position, quaternion,
                                           physicsClientId=self.client_id)
+
+    def _drop(self, spec: ObjectSpec, body_id: int, points: FloatArray, mass: float,
+              rotation: FloatArray, xy: tuple[float, float], support: float, *,
+              settle: bool) -> SceneObject:
+        gap = float(self.rng.uniform(*self.physics.drop_height))
+        lo = (points @ rotation.T).min(axis=0)
+        self._pose(body_id, rotation, lo, xy, support + gap)
         obj = SceneObject(body_id, spec, mass, points)
         self.objects[body_id] = obj
         if settle:
@@ -187,6 +262,54 @@ class Scene:
             raise KeyError(f"body_id: no object {body_id} in this scene")
         del self.objects[body_id]
         p.removeBody(body_id, physicsClientId=self.client_id)
+
+    def add_walls(self, inner: float, *, height: float = 0.25, thickness: float = 0.01) -> None:
+        """A bottomless square box on the table, ``inner`` × ``inner`` (m) inside, centred on
+        the origin: four static walls, listed in :attr:`walls` (the pile style's box)."""
+        cid = self.client_id
+        half_inner = inner / 2
+        centre = half_inner + thickness / 2
+        for axis, sign in ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)):
+            half = [thickness / 2, half_inner + thickness, height / 2]
+            position = [0.0, 0.0, TABLE_TOP_Z + height / 2]
+            if axis == 1:
+                half[0], half[1] = half[1], half[0]
+            position[axis] = sign * centre
+            wall = p.createMultiBody(
+                baseMass=0.0,
+                baseCollisionShapeIndex=p.createCollisionShape(
+                    p.GEOM_BOX, halfExtents=half, physicsClientId=cid),
+                basePosition=position, physicsClientId=cid)
+            p.changeDynamics(wall, -1, lateralFriction=self.physics.table_friction,
+                             physicsClientId=cid)
+            self.walls.append(wall)
+
+    def remove_walls(self) -> None:
+        """Take the walls of :meth:`add_walls` away (the objects are then free to spill)."""
+        for wall in self.walls:
+            p.removeBody(wall, physicsClientId=self.client_id)
+        self.walls.clear()
+
+    def touching(self, body_id: int, *, distance: float = 0.002) -> bool:
+        """Whether another object is within ``distance`` (m) of this one (or in contact)."""
+        return any(self._near(body_id, other, distance)
+                   for other in self.objects if other != body_id)
+
+    def _near(self, a: int, b: int, distance: float) -> bool:
+        return bool(p.getClosestPoints(a, b, distance, physicsClientId=self.client_id))
+
+    def strays(self, *, within: float | None = None) -> list[int]:
+        """Objects off the table, and with ``within`` those whose centre left the square
+        ``|x|, |y| <= within`` (m)."""
+        out = []
+        for body_id in self.objects:
+            if not self.on_table(body_id):
+                out.append(body_id)
+            elif within is not None:
+                x, y = self.world_from_object(body_id)[:2, 3]
+                if max(abs(x), abs(y)) > within:
+                    out.append(body_id)
+        return out
 
     @property
     def object_ids(self) -> list[int]:
@@ -342,19 +465,99 @@ def _build_primitive(client_id: int, prim: Primitive,
     return body_id, np.asarray(points, dtype=np.float64)
 
 
+def _extent(points: FloatArray, rotation: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Lowest and highest corner of the rotated points' axis-aligned box (about the centre)."""
+    rotated = points @ rotation.T
+    return rotated.min(axis=0), rotated.max(axis=0)
+
+
+def _position_within(rng: np.random.Generator, lo: FloatArray, hi: FloatArray,
+                     half: float) -> tuple[float, float]:
+    """A uniform centre that keeps the footprint [centre + lo, centre + hi] inside
+    ``|x|, |y| <= half`` (per axis: centred where the footprint is wider than the square)."""
+    xy = []
+    for axis in range(2):
+        low, high = -half - lo[axis], half - hi[axis]
+        if high > low:
+            xy.append(float(rng.uniform(low, high)))
+        else:
+            xy.append(float(-(lo[axis] + hi[axis]) / 2))
+    return (xy[0], xy[1])
+
+
+class SceneStyle(enum.StrEnum):
+    """How :func:`make_scene` arranges its objects.
+
+    ``DROP`` (our headline): one object at the centre, the others dropped one by one at uniform
+    positions in the area, each in the spec's own placement. ``PILE`` (the field's pile):
+    objects at random orientations dropped into a bottomless box of ``box`` × ``box`` on the
+    table, which is then removed, so they spill and lean on each other. ``PACKED`` (the field's
+    packed): objects upright at a random yaw, centres inside the ``box`` square, placed so that
+    none touch another.
+    """
+
+    DROP = "drop"
+    PILE = "pile"
+    PACKED = "packed"
+
+
+PILE_WALL_HEIGHT = 0.25
+"""Height of the pile style's box (m): above any pile of the protocol's objects."""
+PACKED_CLEARANCE = 0.01
+"""Gap (m) the packed style keeps between an object being placed and every other object."""
+
+
 def make_scene(specs: Sequence[ObjectSpec], *, seed: int = 0, count: int = 1,
-               area: float = 0.3, physics: Physics | None = None, gui: bool = False) -> Scene:
+               area: float = 0.3, physics: Physics | None = None, gui: bool = False,
+               style: SceneStyle | str = SceneStyle.DROP, box: float = 0.2,
+               keep_within: float = 0.25, release: bool = True) -> Scene:
     """A scene of ``count`` objects drawn (without replacement) from ``specs`` by ``seed``.
 
-    One object is dropped at the scene centre; clutter is dropped one by one at uniform
-    positions in an ``area`` × ``area`` square (m) around it, each settling before the next.
-    Objects that end up off the table are removed. Close the scene (or use it in ``with``).
+    ``style`` (see :class:`SceneStyle`) says how they are arranged. ``drop``: one object is
+    dropped at the scene centre; clutter is dropped one by one at uniform positions in an
+    ``area`` × ``area`` square (m) around it, each settling before the next; objects that end up
+    off the table are removed.
+
+    ``pile``: each object, at a uniform random orientation, is dropped at a uniform position
+    that keeps its footprint inside the ``box`` × ``box`` walls, and settles before the next;
+    then the walls go (:func:`release_pile`, unless ``release`` is false: the walls then stay
+    until the caller releases them) and the pile settles for up to 4 s. Objects off the table
+    or whose centre left ``|x|, |y| <= keep_within`` are removed (as the field removes objects
+    outside its workspace).
+
+    ``packed``: objects are stood upright (the spec's rest orientation, a random turn about the
+    vertical) with their centre inside the ``box`` square and at least 1 cm from every other
+    object, dropped from 1–2 cm and settled; one that finds no clear place in 50 draws, or
+    touches another once settled, is taken out and the next spec of the seeded order is tried
+    (at most ``4 · count`` specs in all), so the scene may hold fewer than ``count``. No two
+    objects of the finished scene are within 2 mm of each other.
+
+    Close the scene (or use it in ``with``).
     """
     if count < 1:
         raise ValueError(f"count: expected at least 1 object, got {count}")
     if count > len(specs):
         raise ValueError(f"count: {count} objects asked of a set of {len(specs)}")
+    style = SceneStyle(style)
     scene = Scene(seed=seed, physics=physics, gui=gui)
+    try:
+        if style is SceneStyle.PILE:
+            _pile(scene, specs, count, box)
+            if release:
+                release_pile(scene, keep_within=keep_within)
+        elif style is SceneStyle.PACKED:
+            _packed(scene, specs, count, box)
+            for body_id in scene.strays(within=keep_within):
+                scene.remove_object(body_id)
+        else:
+            _drop_clutter(scene, specs, count, area)
+    except BaseException:
+        scene.close()
+        raise
+    return scene
+
+
+def _drop_clutter(scene: Scene, specs: Sequence[ObjectSpec], count: int, area: float) -> None:
     chosen = scene.rng.choice(len(specs), size=count, replace=False)
     for index in chosen:
         xy = (0.0, 0.0)
@@ -365,4 +568,34 @@ def make_scene(specs: Sequence[ObjectSpec], *, seed: int = 0, count: int = 1,
     for body_id in list(scene.objects):
         if not scene.on_table(body_id):
             scene.remove_object(body_id)
-    return scene
+
+
+def _pile(scene: Scene, specs: Sequence[ObjectSpec], count: int, box: float) -> None:
+    scene.add_walls(box, height=PILE_WALL_HEIGHT)
+    chosen = scene.rng.choice(len(specs), size=count, replace=False)
+    for index in chosen:
+        scene.add_object_within(specs[int(index)], box / 2, placement=Placement.RANDOM)
+
+
+def release_pile(scene: Scene, *, keep_within: float | None = 0.25) -> None:
+    """Remove the pile's walls, let the objects spill and settle (up to 4 s), then remove the
+    objects off the table or, with ``keep_within``, whose centre left ``|x|, |y| <=
+    keep_within``."""
+    scene.remove_walls()
+    scene.settle()
+    for body_id in scene.strays(within=keep_within):
+        scene.remove_object(body_id)
+
+
+def _packed(scene: Scene, specs: Sequence[ObjectSpec], count: int, box: float) -> None:
+    order = scene.rng.permutation(len(specs))[: 4 * count]
+    for index in order:
+        if len(scene.objects) >= count:
+            break
+        scene.add_object_apart(specs[int(index)], box / 2, clearance=PACKED_CLEARANCE,
+                               placement=Placement.UPRIGHT)
+    # An object that rolled into a neighbour was taken out as it settled; one it pushed into a
+    # third goes here, so that in the end no two touch.
+    for body_id in list(scene.objects):
+        if scene.touching(body_id):
+            scene.remove_object(body_id)
