@@ -13,7 +13,7 @@ export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export GRASPD_BIN ?= $(CURDIR)/target/debug/graspd
 CARGO ?= cargo
 
-.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik bench-plan bench-rpc bench-policy train-policy clean
+.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik bench-plan bench-rpc bench-policy train-policy grasp-data clean
 
 help:
 	@echo "make demo     start a server, query it, stop it"
@@ -21,6 +21,7 @@ help:
 	@echo "make build    debug build of the server (release: make release)"
 	@echo "make proto    regenerate the Python stubs from proto/"
 	@echo "make train-policy  retrain the GraspLift policy shipped in models/"
+	@echo "make grasp-data    grasp-success labels from physics (training objects), resumable"
 	@echo "make bench    benchmarks (bench-ik: IK protocol, bench-plan: PlanGrasps latency)"
 
 $(STAMP): client-py/requirements.txt client-py/pyproject.toml
@@ -99,6 +100,12 @@ bench-policy: release
 	$(call low_latency,$(CARGO) bench -p graspd --bench rpc -- --models-dir $(CURDIR)/models --policy grasp_lift)
 	$(PY) -m graspd.bench_policy --model grasp_lift
 	$(call low_latency,$(PY) -m graspd.bench_policy --model grasp_lift)
+
+# Grasp-success labels from physics on training objects only (graspd.train.grasp_data): 200
+# scenes x up to 16 candidates, about 15 min on 2 workers; resumable (written scenes are skipped).
+grasp-data: release
+	GRASPD_BIN=$(CURDIR)/target/release/graspd $(PY) -m graspd.train grasp-data \
+	  --out runs/grasp_data --scenes 200 --workers 2
 
 clean:
 	$(CARGO) clean
