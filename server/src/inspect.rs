@@ -115,12 +115,13 @@ impl Observer for Inspector {
 const APPROACH_ARROW_M: f32 = 0.03;
 
 /// Refusal reasons, their entity names and colours.
-const REJECTIONS: [(Rejection, &str, [u8; 3]); 5] = [
+const REJECTIONS: [(Rejection, &str, [u8; 3]); 6] = [
     (Rejection::Collided, "collided", [200, 60, 60]),
     (Rejection::Empty, "empty", [150, 150, 150]),
     (Rejection::OutOfRange, "out_of_range", [220, 160, 40]),
     (Rejection::Approach, "approach", [140, 90, 200]),
     (Rejection::Workspace, "workspace", [60, 140, 200]),
+    (Rejection::Unseen, "unseen", [90, 200, 120]),
 ];
 
 /// Hand frames as arrows along their approach (x) ending at the frame's origin.
@@ -295,13 +296,14 @@ fn log_summary(
     rec.log(
         format!("{root}/summary"),
         &rerun::TextDocument::new(format!(
-            "sampled {} · collided {} · empty {} · out of range {} · approach {} · workspace {} · candidates {} · unreachable {} · kept {}\n{}",
+            "sampled {} · collided {} · empty {} · out of range {} · approach {} · workspace {} · unseen {} · candidates {} · unreachable {} · kept {}\n{}",
             counts.sampled,
             counts.collided,
             counts.empty,
             counts.out_of_range,
             counts.approach_rejected,
             counts.workspace_rejected,
+            counts.unseen,
             counts.candidates,
             counts.unreachable,
             counts.kept,

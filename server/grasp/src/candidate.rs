@@ -2,7 +2,8 @@
 //! points near the hand (through the scene's kd-tree) are taken into the frame; for each
 //! fingertip depth, deepest first, the fingers and palm must be free of scene points (parry
 //! cuboids) and clear of the table (parry half-space), the closing region must hold enough
-//! points, and the contacts are the outermost points between the fingers along the closing axis.
+//! points, the contacts are the outermost points between the fingers along the closing axis,
+//! and the caller's own checks (workspace, visibility) must admit the placement.
 
 use graspd_geometry::Plane;
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -11,6 +12,7 @@ use parry3d::query::PointQuery;
 use parry3d::shape::{Cuboid, HalfSpace};
 
 use crate::gripper::Gripper;
+use crate::metrics::MIN_CONTACT_SPAN;
 use crate::scene::GraspScene;
 
 /// How a candidate was generated.
@@ -63,6 +65,9 @@ pub enum Rejection {
     Approach,
     /// The grasp centre is outside the workspace.
     Workspace,
+    /// The hand, at the grasp or on its approach from the pre-grasp, would pass through space
+    /// the camera did not see empty (behind a surface, on a ray without depth, out of view).
+    Unseen,
 }
 
 /// Depth of the surface patch under a finger pad whose normals make the contact normal.
@@ -89,6 +94,8 @@ pub struct PlacementParams {
     pub width_margin: f32,
     /// Clearance the hand keeps from the table.
     pub table_clearance: f32,
+    /// The frame family the candidates are reported as.
+    pub source: Source,
 }
 
 fn vec3(v: &Vector3<f32>) -> Vec3 {
@@ -182,18 +189,20 @@ pub fn table_blocks(
 ///
 /// Fingertip depths are tried in order; at each, the closing region must hold
 /// [`PlacementParams::min_points`], the span between the outermost points must fit the opening,
-/// and the hand centred on that span must be free of points and of the table. The first depth
-/// that passes makes the candidate. Otherwise the error is why the last depth with enough points
-/// failed ([`Rejection::OutOfRange`] or [`Rejection::Collided`]), or [`Rejection::Empty`] when
-/// none had enough.
+/// the hand centred on that span must be free of points and of the table, and `accept` (the
+/// caller's checks, dearest last) must admit the candidate. The first depth that passes makes
+/// the candidate. Otherwise the error is why the last depth with enough points failed
+/// ([`Rejection::OutOfRange`], [`Rejection::Collided`] or `accept`'s reason), or
+/// [`Rejection::Empty`] when none had enough. A span narrower than the gripper's `min_width`,
+/// or than [`MIN_CONTACT_SPAN`] whatever the gripper, is out of range.
 pub fn place(
     scene: &GraspScene,
     gripper: &Gripper,
     origin: &Point3<f32>,
     rotation: &Rotation3<f32>,
     params: &PlacementParams,
-    source: Source,
     scratch: &Scratch,
+    accept: &dyn Fn(&Candidate) -> Result<(), Rejection>,
 ) -> Result<Candidate, Rejection> {
     let opening = gripper.max_width;
     let mut why = Rejection::Empty;
@@ -213,7 +222,7 @@ pub fn place(
             continue;
         }
         let width = span.high.0 - span.low.0;
-        if width > opening - 2.0 * params.width_margin || width < gripper.min_width {
+        if width > opening - 2.0 * params.width_margin || width < narrowest(gripper) {
             why = Rejection::OutOfRange;
             continue;
         }
@@ -238,7 +247,7 @@ pub fn place(
         let midpoint = Point3::from((a.coords + b.coords) / 2.0);
         let x_of_mid = (rotation.inverse() * (midpoint - origin)).x;
         let centre = origin + rotation * Vector3::new(x_of_mid, shift, 0.0);
-        return Ok(Candidate {
+        let candidate = Candidate {
             world_from_grasp: Isometry3::from_parts(
                 Translation3::from(centre.coords),
                 UnitQuaternion::from_rotation_matrix(rotation),
@@ -249,10 +258,21 @@ pub fn place(
             contact_normals,
             object_id,
             points_in_hand: span.count,
-            source,
-        });
+            source: params.source,
+        };
+        match accept(&candidate) {
+            Ok(()) => return Ok(candidate),
+            Err(reason) => why = reason,
+        }
     }
     Err(why)
+}
+
+/// The narrowest span a placement holds: the gripper's smallest opening, and never less than
+/// [`MIN_CONTACT_SPAN`] (contacts nearer together are one point of one surface, whose far side
+/// the camera did not see).
+fn narrowest(gripper: &Gripper) -> f32 {
+    gripper.min_width.max(MIN_CONTACT_SPAN)
 }
 
 /// The closing region between the fingers at one fingertip depth, in the hand frame.
@@ -445,6 +465,7 @@ pub(crate) mod tests {
             min_points: 10,
             width_margin: 0.002,
             table_clearance: 0.002,
+            source: Source::NormalAligned,
         }
     }
 
@@ -463,8 +484,8 @@ pub(crate) mod tests {
             origin,
             &top_down(),
             params,
-            Source::NormalAligned,
             &scratch,
+            &|_| Ok(()),
         )
     }
 
@@ -499,6 +520,90 @@ pub(crate) mod tests {
             place_top_down(&scene, &Point3::new(0.0, 0.0, 0.04), &deep),
             Err(Rejection::Collided)
         );
+    }
+
+    #[test]
+    fn one_face_between_the_fingers_is_out_of_range_whatever_the_gripper() {
+        // A 4 cm square wall of points in the plane x = 0 (normals +x), 2 cm above the table;
+        // a top-down hand closing along x holds the wall's points at one x: a span of 0.
+        let mut points = Vec::new();
+        for i in 0..20 {
+            for j in 0..20 {
+                points.push(Point3::new(
+                    0.0,
+                    -0.02 + 0.002 * i as f32,
+                    0.02 + 0.002 * j as f32,
+                ));
+            }
+        }
+        let n = points.len();
+        let table = Plane {
+            normal: Vector3::z_axis(),
+            d: 0.0,
+        };
+        let scene =
+            GraspScene::new(points, vec![Vector3::x(); n], vec![Some(0); n], Some(table)).unwrap();
+        let placed = place_top_down(&scene, &Point3::new(0.0, 0.0, 0.06), &params());
+        assert_eq!(Gripper::franka_hand().min_width, 0.0);
+        assert_eq!(placed, Err(Rejection::OutOfRange));
+    }
+
+    #[test]
+    fn a_depth_the_caller_refuses_falls_through_to_the_next() {
+        let scene = cube_scene();
+        let g = Gripper::franka_hand();
+        let origin = Point3::new(0.005, 0.0, 0.04);
+        let mut scratch = Scratch::default();
+        gather(
+            &scene,
+            &g,
+            &origin,
+            &top_down(),
+            &params().tips,
+            &mut scratch,
+        );
+        let deepest = place(
+            &scene,
+            &g,
+            &origin,
+            &top_down(),
+            &params(),
+            &scratch,
+            &|_| Ok(()),
+        )
+        .unwrap();
+        // Refusing the deepest depth gives the next one, shallower by the tips' 1 cm step.
+        let shallow = |c: &Candidate| {
+            if c.depth > deepest.depth - 0.005 {
+                Err(Rejection::Unseen)
+            } else {
+                Ok(())
+            }
+        };
+        let next = place(
+            &scene,
+            &g,
+            &origin,
+            &top_down(),
+            &params(),
+            &scratch,
+            &shallow,
+        )
+        .unwrap();
+        assert!(
+            (deepest.depth - next.depth - 0.01).abs() < 1e-5,
+            "{deepest:?} {next:?}"
+        );
+        let none = place(
+            &scene,
+            &g,
+            &origin,
+            &top_down(),
+            &params(),
+            &scratch,
+            &|_| Err(Rejection::Unseen),
+        );
+        assert_eq!(none, Err(Rejection::Unseen));
     }
 
     #[test]

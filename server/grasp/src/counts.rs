@@ -9,10 +9,11 @@ use crate::candidate::Rejection;
 
 /// Candidate counts of one call.
 ///
-/// The sampler fills `sampled` through `workspace_rejected`; [`crate::plan`] fills
+/// The sampler fills `sampled` through `workspace_rejected` and `unseen`; [`crate::plan`] fills
 /// `candidates`, `suppressed` and `kept`; `unreachable` is the caller's. For the sampler's part,
-/// `sampled == candidates + collided + empty + out_of_range + workspace_rejected` (a frame
-/// outside the approach cone is never evaluated, so it is counted in `approach_rejected` only).
+/// `sampled == candidates + collided + empty + out_of_range + workspace_rejected + unseen` (a
+/// frame outside the approach cone is never evaluated, so it is counted in `approach_rejected`
+/// only).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct GraspCounts {
     /// Hand frames evaluated by the placement checks (frames outside the approach cone are not).
@@ -37,6 +38,10 @@ pub struct GraspCounts {
     pub kept: u32,
     /// Grasps dropped by the caller's reachability check (no IK path); the planner leaves it 0.
     pub unreachable: u32,
+    /// Placements refused because the hand or its approach from the pre-grasp would pass
+    /// through space the camera did not see empty (checked last, on placements that passed
+    /// every other check).
+    pub unseen: u32,
 }
 
 impl GraspCounts {
@@ -53,6 +58,7 @@ impl GraspCounts {
             Some(Rejection::OutOfRange) => self.out_of_range += 1,
             Some(Rejection::Approach) => self.approach_rejected += 1,
             Some(Rejection::Workspace) => self.workspace_rejected += 1,
+            Some(Rejection::Unseen) => self.unseen += 1,
         }
     }
 }
@@ -71,6 +77,7 @@ impl AddAssign for GraspCounts {
             suppressed,
             kept,
             unreachable,
+            unseen,
         } = other;
         self.sampled += sampled;
         self.collided += collided;
@@ -82,6 +89,7 @@ impl AddAssign for GraspCounts {
         self.suppressed += suppressed;
         self.kept += kept;
         self.unreachable += unreachable;
+        self.unseen += unseen;
     }
 }
 
@@ -99,21 +107,24 @@ mod tests {
             Some(Rejection::OutOfRange),
             Some(Rejection::Approach),
             Some(Rejection::Workspace),
+            Some(Rejection::Unseen),
         ] {
             counts.record(refused);
         }
         let expected = GraspCounts {
-            sampled: 5,
+            sampled: 6,
             collided: 1,
             empty: 1,
             out_of_range: 1,
             approach_rejected: 1,
             workspace_rejected: 1,
+            unseen: 1,
             ..GraspCounts::default()
         };
         assert_eq!(counts, expected);
         counts += expected;
-        assert_eq!(counts.sampled, 10);
+        assert_eq!(counts.sampled, 12);
+        assert_eq!(counts.unseen, 2);
         assert_eq!(counts.approach_rejected, 2);
     }
 }

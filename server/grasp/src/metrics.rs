@@ -30,18 +30,43 @@ pub struct Quality {
     pub gws_volume: f32,
 }
 
+/// Contacts closer together than this are one contact, not a pair: two points of one surface
+/// seen face-on spread less than this along its normal (depth noise σ ≤ 0.5 mm at the D435's
+/// 0.5–0.7 m, averaged in 4 mm voxels, and 1 mm quantisation), so the line through them points
+/// wherever the noise does; and nothing a parallel-jaw gripper holds is this thin.
+pub const MIN_CONTACT_SPAN: f32 = 0.002;
+
 /// The friction a two-contact grasp needs: the contacts' outward normals against the closing
-/// line (from contact a to contact b).
+/// line (from contact a to contact b). A degenerate pair needs infinite friction, which no grid
+/// coefficient reaches: contacts closer than [`MIN_CONTACT_SPAN`] (one point squeezed from two
+/// sides resists no torque about the axes through it, and the noise sets their line), normals
+/// that do not both face away from the other contact (parallel normals push the object along,
+/// tangent ones slide), or normals that are not finite.
+///
+/// ```
+/// use graspd_grasp::metrics::friction_needed;
+/// use nalgebra::{Point3, Vector3};
+/// let normals = [-Vector3::x(), Vector3::x()];
+/// let across = [Point3::new(-0.02, 0.0, 0.0), Point3::new(0.02, 0.0, 0.0)];
+/// assert_eq!(friction_needed(&across, &normals), 0.0);
+/// // The same normals on (nearly) one point: no force closure at any friction.
+/// let one_point = [Point3::new(0.0, 0.0, 0.0), Point3::new(0.0005, 0.0, 0.0)];
+/// assert_eq!(friction_needed(&one_point, &normals), f32::INFINITY);
+/// // Parallel normals (both contacts on faces turned the same way).
+/// assert_eq!(friction_needed(&across, &[Vector3::x(), Vector3::x()]), f32::INFINITY);
+/// ```
 pub fn friction_needed(contacts: &[Point3<f32>; 2], normals: &[Vector3<f32>; 2]) -> f32 {
     let line = contacts[1] - contacts[0];
-    let Some(axis) = line.try_normalize(1e-9) else {
+    let separation = line.norm();
+    if !separation.is_finite() || separation < MIN_CONTACT_SPAN {
         return f32::INFINITY;
-    };
+    }
+    let axis = line / separation;
     // The finger at a pushes along +axis, so a's outward normal should point along −axis.
     let cos_a = (-normals[0]).dot(&axis).clamp(-1.0, 1.0);
     let cos_b = normals[1].dot(&axis).clamp(-1.0, 1.0);
     let cos = cos_a.min(cos_b);
-    if cos <= 0.0 {
+    if cos_a.is_nan() || cos_b.is_nan() || cos <= 0.0 {
         return f32::INFINITY;
     }
     (1.0 - cos * cos).sqrt() / cos
@@ -222,6 +247,30 @@ mod tests {
         // Normals pointing the wrong way: never in force closure.
         assert_eq!(friction_needed(&p, &[n[1], n[0]]), f32::INFINITY);
         assert_eq!(min_force_closure(f32::INFINITY), None);
+    }
+
+    #[test]
+    fn degenerate_pairs_are_never_in_force_closure() {
+        let (p, n) = pair(0.0);
+        // Coincident, nearly coincident (the noise's line), parallel and tangent normals.
+        let point = [p[0]; 2];
+        let nearly = [p[0], p[0] + Vector3::new(0.0015, 0.0, 0.0)];
+        let just_apart = [p[0], p[0] + Vector3::new(MIN_CONTACT_SPAN, 0.0, 0.0)];
+        let tangent = [Vector3::y(), Vector3::y()];
+        for (contacts, normals) in [
+            (point, n),
+            (nearly, n),
+            (p, [n[1], n[1]]),
+            (p, [n[0], n[0]]),
+            (p, tangent),
+            (p, [Vector3::new(f32::NAN, 0.0, 0.0), n[1]]),
+        ] {
+            let needed = friction_needed(&contacts, &normals);
+            assert_eq!(needed, f32::INFINITY, "{contacts:?} {normals:?}");
+            let q = quality(&contacts, &normals, &Point3::origin(), 0.5, 0.04);
+            assert_eq!(q.min_force_closure_friction, None);
+        }
+        assert_eq!(friction_needed(&just_apart, &n), 0.0);
     }
 
     #[test]

@@ -646,6 +646,7 @@ mod tests {
                 - a.counts.empty
                 - a.counts.out_of_range
                 - a.counts.workspace_rejected
+                - a.counts.unseen
         );
     }
 

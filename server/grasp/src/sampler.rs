@@ -3,8 +3,10 @@
 //! along an upright face's normal from above (thin walls and plates whose far face is unseen)
 //! and antipodal frames (closing along the line to an opposite surface point inside the
 //! friction cone, several approaches about that line). Every frame goes through the approach
-//! constraint, the hand-placement check and the workspace constraint, and its outcome is counted
-//! in a [`GraspCounts`]; work is split over threads and the result does not depend on how.
+//! constraint, the hand-placement check and the workspace constraint, and last, when the scene
+//! has a depth view, the visibility of the hand on its way in from the pre-grasp
+//! ([`crate::visibility`]); its outcome is counted in a [`GraspCounts`]. Work is split over
+//! threads and the result does not depend on how.
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -16,6 +18,7 @@ use crate::constraints::Constraints;
 use crate::counts::GraspCounts;
 use crate::gripper::Gripper;
 use crate::scene::GraspScene;
+use crate::visibility::{self, VisibilityParams};
 
 /// How candidates are drawn.
 #[derive(Debug, Clone, PartialEq)]
@@ -31,6 +34,11 @@ pub struct SamplerParams {
     pub min_points_in_hand: u32,
     /// Seed of the draw.
     pub seed: u64,
+    /// How far back along the approach the hand starts (the pre-grasp), metres: the approach
+    /// from there to the grasp must lie in space the camera saw empty.
+    pub pregrasp_distance: f32,
+    /// How the hand's visibility is checked (when the scene has a depth view).
+    pub visibility: VisibilityParams,
     /// Keep every refused frame with its reason, and the planner every candidate's score (for
     /// inspection; costs memory and time, never changes results).
     pub keep_rejected: bool,
@@ -44,6 +52,8 @@ impl Default for SamplerParams {
             friction: 0.5,
             min_points_in_hand: 10,
             seed: 0,
+            pregrasp_distance: 0.10,
+            visibility: VisibilityParams::default(),
             keep_rejected: false,
         }
     }
@@ -122,8 +132,10 @@ fn basis(axis: &Vector3<f32>) -> (Vector3<f32>, Vector3<f32>) {
 
 /// Draws candidates from `scene` for `gripper`: the surface points drawn by
 /// [`SamplerParams::seed`], and from each the normal-aligned, along-normal and antipodal hand
-/// frames, every one through the approach constraint, the placement check and the workspace.
-/// Candidates come in draw order (point by point, frames in that order), whatever the threads.
+/// frames, every one through the approach constraint, the placement check, the workspace and
+/// (with [`GraspScene::view`]) the visibility of the hand from [`SamplerParams::pregrasp_distance`]
+/// back to the grasp. Candidates come in draw order (point by point, frames in that order),
+/// whatever the threads.
 pub fn sample(
     scene: &GraspScene,
     gripper: &Gripper,
@@ -173,14 +185,20 @@ struct FrameSearch<'a> {
     /// Placement of normal-aligned frames: the origin is the surface point, the tips reach
     /// 1–3 cm past it.
     normal_aligned: PlacementParams,
-    /// Placement of along-normal and antipodal frames: the origin lies on the contacts' line,
-    /// where the TCP goes, so the tips reach `tcp_to_fingertip` past it and 0–2 cm more.
-    across: PlacementParams,
+    /// Placement of along-normal frames: the origin lies on the contacts' line, where the TCP
+    /// goes, so the tips reach `tcp_to_fingertip` past it and 0–2 cm more.
+    along_normal: PlacementParams,
+    /// Placement of antipodal frames, as along-normal ones.
+    antipodal: PlacementParams,
     /// Cosine of the friction cone's half-angle (the antipodal partner's normal must lie
     /// inside it).
     cone_cos: f32,
     /// The table's normal, or world +z without a table.
     up: Vector3<f32>,
+    /// Stand-off of the pre-grasp along −approach.
+    pregrasp_distance: f32,
+    /// How visibility is checked.
+    visibility: VisibilityParams,
     /// Whether refused frames are kept.
     keep: bool,
 }
@@ -198,9 +216,11 @@ impl<'a> FrameSearch<'a> {
             min_points: params.min_points_in_hand,
             width_margin: 0.002,
             table_clearance: 0.002,
+            source: Source::NormalAligned,
         };
-        let across = PlacementParams {
+        let along_normal = PlacementParams {
             tips: [0.02, 0.01, 0.0].map(|t| t + gripper.tcp_to_fingertip),
+            source: Source::AlongNormal,
             ..normal_aligned
         };
         Self {
@@ -210,11 +230,17 @@ impl<'a> FrameSearch<'a> {
             camera_in_world,
             rotations: params.rotations.max(1),
             normal_aligned,
-            across,
+            along_normal,
+            antipodal: PlacementParams {
+                source: Source::Antipodal,
+                ..along_normal
+            },
             cone_cos: 1.0 / (1.0 + params.friction * params.friction).sqrt(),
             up: scene
                 .table
                 .map_or(Vector3::z(), |table| table.normal.into_inner()),
+            pregrasp_distance: params.pregrasp_distance,
+            visibility: params.visibility,
             keep: params.keep_rejected,
         }
     }
@@ -253,13 +279,9 @@ impl<'a> FrameSearch<'a> {
             let theta = std::f32::consts::PI * k as f32 / self.rotations as f32;
             let y = u * theta.cos() + v * theta.sin();
             let rotation = frame(&x, &y);
-            let outcome = self.try_frame(
-                p,
-                &rotation,
-                &self.normal_aligned,
-                Source::NormalAligned,
-                scratch,
-            );
+            let outcome = self.try_frame(p, &rotation, &self.normal_aligned, scratch, &|c| {
+                self.admits(c)
+            });
             out.record(outcome, p, &rotation, self.keep);
         }
     }
@@ -282,15 +304,12 @@ impl<'a> FrameSearch<'a> {
                 continue;
             };
             let rotation = frame(&x, n);
-            let outcome = self
-                .try_frame(p, &rotation, &self.across, Source::AlongNormal, scratch)
-                .and_then(|c| {
-                    if c.width <= THIN_SPAN {
-                        Ok(c)
-                    } else {
-                        Err(Rejection::OutOfRange)
-                    }
-                });
+            let outcome = self.try_frame(p, &rotation, &self.along_normal, scratch, &|c| {
+                if c.width > THIN_SPAN {
+                    return Err(Rejection::OutOfRange);
+                }
+                self.admits(c)
+            });
             out.record(outcome, p, &rotation, self.keep);
         }
     }
@@ -312,21 +331,46 @@ impl<'a> FrameSearch<'a> {
                 continue;
             };
             let rotation = frame(&x, &y);
-            let outcome =
-                self.try_frame(&centre, &rotation, &self.across, Source::Antipodal, scratch);
+            let outcome = self.try_frame(&centre, &rotation, &self.antipodal, scratch, &|c| {
+                self.admits(c)
+            });
             out.record(outcome, &centre, &rotation, self.keep);
         }
     }
 
-    /// One hand frame through the approach constraint, the table pre-check, the placement and
-    /// the workspace.
+    /// The checks of a collision-free placement: its grasp centre inside the workspace
+    /// ([`Rejection::Workspace`]), then, when the scene has a depth view, the hand swept in from
+    /// the pre-grasp inside the space that view saw empty ([`Rejection::Unseen`]): last,
+    /// because it is the dearest check.
+    fn admits(&self, c: &Candidate) -> Result<(), Rejection> {
+        let centre = Point3::from(c.world_from_grasp.translation.vector);
+        if !self.constraints.workspace_ok(&centre) {
+            return Err(Rejection::Workspace);
+        }
+        let Some(view) = &self.scene.view else {
+            return Ok(());
+        };
+        match visibility::unseen(
+            view,
+            self.gripper,
+            c,
+            self.pregrasp_distance,
+            &self.visibility,
+        ) {
+            None => Ok(()),
+            Some(_) => Err(Rejection::Unseen),
+        }
+    }
+
+    /// One hand frame through the approach constraint, the table pre-check and the placement,
+    /// whose every collision-free depth goes to `accept` (see [`candidate::place`]).
     fn try_frame(
         &self,
         centre: &Point3<f32>,
         rotation: &Rotation3<f32>,
         placement: &PlacementParams,
-        source: Source,
         scratch: &mut Scratch,
+        accept: &dyn Fn(&Candidate) -> Result<(), Rejection>,
     ) -> Result<Candidate, Rejection> {
         let (scene, gripper) = (self.scene, self.gripper);
         if !self.constraints.approach_ok(&(rotation * Vector3::x())) {
@@ -336,8 +380,7 @@ impl<'a> FrameSearch<'a> {
             return Err(Rejection::Collided);
         }
         candidate::gather(scene, gripper, centre, rotation, &placement.tips, scratch);
-        candidate::place(scene, gripper, centre, rotation, placement, source, scratch)
-            .and_then(|c| workspace(c, self.constraints))
+        candidate::place(scene, gripper, centre, rotation, placement, scratch, accept)
     }
 }
 
@@ -363,16 +406,6 @@ fn approach_about(
         .unwrap_or(basis(&y).0);
     let side = y.cross(&reference);
     Some(reference * theta.cos() + side * theta.sin())
-}
-
-/// The candidate, or [`Rejection::Workspace`] when its grasp centre lies outside the workspace.
-fn workspace(candidate: Candidate, constraints: &Constraints) -> Result<Candidate, Rejection> {
-    let centre = Point3::from(candidate.world_from_grasp.translation.vector);
-    if constraints.workspace_ok(&centre) {
-        Ok(candidate)
-    } else {
-        Err(Rejection::Workspace)
-    }
 }
 
 /// The farthest point of the same object on the line through `p` along −`n` (within 3 mm of
@@ -444,6 +477,7 @@ mod tests {
                 + k.empty
                 + k.out_of_range
                 + k.workspace_rejected
+                + k.unseen
         );
         // Every candidate holds the 4 cm cube across it: straight (4 cm), askew (up to 4√2) or
         // across a corner (a shorter chord).

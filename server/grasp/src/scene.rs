@@ -1,7 +1,8 @@
 //! The scene a planner works on: object points with normals and object labels, the table plane,
-//! and a kd-tree over the points for neighbourhood queries. All in the world frame.
+//! the depth view that says which space the camera saw empty, and a kd-tree over the points for
+//! neighbourhood queries. All in the world frame.
 
-use graspd_geometry::Plane;
+use graspd_geometry::{DepthView, Plane};
 use kiddo::SquaredEuclidean;
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use nalgebra::{Point3, Vector3};
@@ -18,6 +19,9 @@ pub struct GraspScene {
     pub table: Option<Plane>,
     /// Indices of the points candidates are drawn from (a target object); `None`: all.
     pub sample_from: Option<Vec<u32>>,
+    /// What the camera observed: with a view, a hand (and its approach) must lie in the space
+    /// it saw empty ([`crate::visibility`]); `None`: unchecked.
+    pub view: Option<DepthView>,
     tree: Option<ImmutableKdTree<f32, u32, 3, 32>>,
 }
 
@@ -26,6 +30,7 @@ impl std::fmt::Debug for GraspScene {
         f.debug_struct("GraspScene")
             .field("points", &self.points.len())
             .field("table", &self.table)
+            .field("view", &self.view.as_ref().map(DepthView::pinhole))
             .finish_non_exhaustive()
     }
 }
@@ -47,7 +52,8 @@ pub enum SceneError {
 
 impl GraspScene {
     /// A scene from object points, their unit outward normals and object labels (`None`: in no
-    /// object, as perception's `Scene::labels` has them), and the table if any.
+    /// object, as perception's `Scene::labels` has them), and the table if any; no depth view
+    /// (set [`GraspScene::view`] to check what the camera saw).
     ///
     /// # Errors
     /// [`SceneError::Lengths`] when points, normals and labels differ in length.
@@ -72,6 +78,7 @@ impl GraspScene {
             labels,
             table,
             sample_from: None,
+            view: None,
             tree,
         })
     }

@@ -5,8 +5,10 @@
 //! table plane (seeded RANSAC) → statistical outliers off the table → normals (kNN PCA, facing
 //! the camera) → Euclidean clusters. Each stage after the crop is also a public function over
 //! plain point slices, and the [`Scene`] carries kd-trees for the collision checker's box and
-//! radius queries. The box and plane types, [`Aabb`] and [`Plane`], are `graspd_geometry`'s,
-//! re-exported (the grasp planner uses the same ones).
+//! radius queries. [`depth_view`] turns the decoded frame into a [`DepthView`]: the space the
+//! camera saw free and the space its surfaces hide (from the depth image itself, or from a
+//! packed cloud's virtual image). The box, plane and view types, [`Aabb`], [`Plane`] and
+//! [`DepthView`], are `graspd_geometry`'s, re-exported (the grasp planner uses the same ones).
 //!
 //! Conventions: metres, radians, right-handed; the camera frame is the optical frame (x right,
 //! y down, z forward). This crate knows nothing of gRPC: the rpc layer converts protobuf into
@@ -37,6 +39,7 @@ mod plane;
 mod segment;
 mod spatial;
 pub mod synthetic;
+mod view;
 mod voxel;
 
 pub use cloud::{
@@ -44,7 +47,7 @@ pub use cloud::{
     MAX_INPUT_POINTS, PixelMap, decode_point_cloud, deproject_depth,
 };
 pub use error::PerceptionError;
-pub use graspd_geometry::{Aabb, Plane};
+pub use graspd_geometry::{Aabb, DepthView, Pinhole, Plane, Seen};
 pub use normals::{Normals, estimate_normals};
 pub use outliers::statistical_inliers;
 pub use pipeline::{
@@ -53,4 +56,5 @@ pub use pipeline::{
 pub use plane::{PlaneFit, RansacParams, fit_plane};
 pub use segment::{Cluster, Clustering, euclidean_clusters};
 pub use spatial::{Neighbour, Neighbourhoods, PointIndex};
+pub use view::{depth_view, virtual_view};
 pub use voxel::{VoxelCloud, voxel_downsample};

@@ -1,6 +1,7 @@
 //! Synthetic depth frames for tests and benchmarks: a pinhole camera over a table (the world
-//! plane z = 0) with boxes, standing and lying cylinders and spheres on it, ray cast per pixel,
-//! with the D435-like noise σ(z) = 0.001·z² m and 1 mm quantisation.
+//! plane z = 0) with boxes, standing and lying cylinders, cups and spheres on it, ray cast per
+//! pixel, with the D435-like noise σ(z) = 0.001·z² m and 1 mm quantisation. What the camera sees
+//! of a point ([`SyntheticScene::sees`]) is the ground truth the visibility tests check against.
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -42,6 +43,20 @@ pub enum Primitive {
         centre: Point3<f64>,
         /// Radius.
         radius: f64,
+    },
+    /// A cup (a mug without its handle): a hollow cylinder with a vertical axis, open at the top,
+    /// closed by a bottom.
+    Cup {
+        /// Centre of its bottom face.
+        base: Point3<f64>,
+        /// Outer radius.
+        radius: f64,
+        /// Wall thickness (the inner radius is `radius − wall`).
+        wall: f64,
+        /// Height along +z, rim included.
+        height: f64,
+        /// Thickness of the bottom (the inside's floor is this far above `base`).
+        bottom: f64,
     },
 }
 
@@ -221,6 +236,22 @@ impl SyntheticScene {
         }
     }
 
+    /// Whether the camera sees the world point `p`: nothing (object or table) lies on the ray
+    /// from the optical centre to it, short of `tolerance` metres before it. A point on a
+    /// visible surface is seen; one behind a surface, inside an object or under the table is
+    /// not. Noise-free, the whole ray (no field of view, no range).
+    #[must_use]
+    pub fn sees(&self, p: &Point3<f64>, tolerance: f64) -> bool {
+        let origin = Point3::from(self.world_from_camera.translation.vector);
+        let to = p - origin;
+        let length = to.norm();
+        if length <= EPS {
+            return true;
+        }
+        let (t, _) = self.cast(&origin, &(to / length));
+        t >= length - tolerance
+    }
+
     /// Nearest hit along `origin + t·dir` (`t` is the optical-axis depth for rays whose camera z
     /// component is 1).
     fn cast(&self, origin: &Point3<f64>, dir: &Vector3<f64>) -> (f64, Hit) {
@@ -271,6 +302,13 @@ fn intersect(p: &Primitive, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
             radius,
             length,
         } => intersect_lying_cylinder(centre, *radius, *length, o, d),
+        Primitive::Cup {
+            base,
+            radius,
+            wall,
+            height,
+            bottom,
+        } => intersect_cup(base, *radius, *wall, *height, *bottom, o, d),
     }
 }
 
@@ -356,6 +394,62 @@ fn intersect_cylinder(
     best
 }
 
+/// A cup: the outer side from outside, the rim (an annulus at the top), the inner side from
+/// inside (where a ray that came in over the rim leaves the inner circle) and the inside's floor.
+/// The nearest of these is the hit: a ray that meets the outer side first never reaches the
+/// inside, and one that comes in over the rim meets the inner side or the floor first.
+fn intersect_cup(
+    base: &Point3<f64>,
+    radius: f64,
+    wall: f64,
+    height: f64,
+    bottom: f64,
+    o: &Point3<f64>,
+    d: &Vector3<f64>,
+) -> Option<f64> {
+    let inner = (radius - wall).max(0.0);
+    let (top, floor) = (base.z + height, base.z + bottom.min(height));
+    let (ox, oy) = (o.x - base.x, o.y - base.y);
+    let mut best: Option<f64> = None;
+    let mut take = |t: f64| {
+        if t > EPS && best.is_none_or(|b| t < b) {
+            best = Some(t);
+        }
+    };
+    // Outer side, entered from outside.
+    if let Some(t) = circle_entry([ox, oy], [d.x, d.y], radius) {
+        let z = o.z + t * d.z;
+        if z >= base.z && z <= top {
+            take(t);
+        }
+    }
+    // Rim and floor: horizontal faces at their heights, an annulus and the inner disc.
+    if d.z.abs() > EPS {
+        for (z, r_min, r_max) in [(top, inner, radius), (floor, 0.0, inner)] {
+            let t = (z - o.z) / d.z;
+            let r2 = (ox + t * d.x).powi(2) + (oy + t * d.y).powi(2);
+            if r2 >= r_min * r_min && r2 <= r_max * r_max {
+                take(t);
+            }
+        }
+    }
+    // Inner side, met from inside: where the ray leaves the inner circle.
+    let a = d.x * d.x + d.y * d.y;
+    if a > EPS {
+        let b = ox * d.x + oy * d.y;
+        let c = ox * ox + oy * oy - inner * inner;
+        let disc = b * b - a * c;
+        if disc >= 0.0 {
+            let t = (-b + disc.sqrt()) / a;
+            let z = o.z + t * d.z;
+            if z >= floor && z <= top {
+                take(t);
+            }
+        }
+    }
+    best
+}
+
 /// A cylinder lying along world x: its side and both end caps.
 fn intersect_lying_cylinder(
     centre: &Point3<f64>,
@@ -388,4 +482,53 @@ fn intersect_lying_cylinder(
         }
     }
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cup() -> Primitive {
+        Primitive::Cup {
+            base: Point3::origin(),
+            radius: 0.045,
+            wall: 0.006,
+            height: 0.09,
+            bottom: 0.01,
+        }
+    }
+
+    #[test]
+    fn rays_meet_a_cup_outside_on_its_rim_inside_and_on_its_floor() {
+        let hit = |o: [f64; 3], d: [f64; 3]| {
+            intersect(&cup(), &Point3::from(o), &Vector3::from(d).normalize())
+        };
+        let close = |t: Option<f64>, want: f64| t.is_some_and(|t| (t - want).abs() < 1e-9);
+        // Horizontally at mid-height: the outer side.
+        assert!(close(hit([-1.0, 0.0, 0.05], [1.0, 0.0, 0.0]), 1.0 - 0.045));
+        // Straight down onto the rim, and into the opening onto the floor.
+        assert!(close(hit([0.042, 0.0, 1.0], [0.0, 0.0, -1.0]), 1.0 - 0.09));
+        assert!(close(hit([0.0, 0.0, 1.0], [0.0, 0.0, -1.0]), 1.0 - 0.01));
+        // Down at 45° through the opening: the far inner wall.
+        let t = hit([-0.03 - 0.5, 0.0, 0.09 + 0.5], [1.0, 0.0, -1.0]).unwrap();
+        let x = -0.53 + t / 2f64.sqrt();
+        assert!((x - 0.039).abs() < 1e-9, "{x}");
+        // Beside it, nothing.
+        assert_eq!(hit([-1.0, 0.1, 0.05], [1.0, 0.0, 0.0]), None);
+    }
+
+    #[test]
+    fn the_camera_sees_the_outside_of_a_cup_seen_from_the_side_but_not_its_inside() {
+        let scene = SyntheticScene {
+            world_from_camera: look_at(&Point3::new(0.0, -0.6, 0.2), &Point3::new(0.0, 0.0, 0.05)),
+            primitives: vec![cup()],
+            ..SyntheticScene::tabletop(64, 48, 38.5)
+        };
+        assert!(scene.sees(&Point3::new(0.0, -0.05, 0.05), 0.001));
+        assert!(scene.sees(&Point3::new(0.0, -0.045, 0.05), 0.001));
+        assert!(!scene.sees(&Point3::new(0.0, -0.03, 0.05), 0.001));
+        assert!(!scene.sees(&Point3::new(0.0, 0.06, 0.02), 0.001));
+        assert!(!scene.sees(&Point3::new(0.3, 0.3, -0.01), 0.001));
+        assert!(scene.sees(&Point3::new(0.3, 0.3, 0.01), 0.001));
+    }
 }

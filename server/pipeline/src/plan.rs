@@ -234,7 +234,14 @@ impl Pipeline {
             reach,
         } = call;
         let cloud = frame.decode()?;
-        let mut timings = vec![("decode", cloud.decode_time)];
+        // What the camera saw free, from the depth image (or the cloud's virtual image).
+        let start = Instant::now();
+        let intrinsics = match &frame {
+            Frame::Depth { intrinsics, .. } => Some(*intrinsics),
+            Frame::Cloud { .. } => None,
+        };
+        let view = graspd_perception::depth_view(&cloud, intrinsics.as_ref(), &world_from_camera);
+        let view_time = start.elapsed();
         let observed = self.observer.is_on();
         let input_in_world = if observed {
             let pose: Isometry3<f32> = world_from_camera.cast();
@@ -248,15 +255,20 @@ impl Pipeline {
             workspace.as_ref(),
             &perception,
         )?;
-        timings.extend_from_slice(scene.timings());
+        // Perception's stages, "decode" first, then the view built beside them.
+        let mut timings = scene.timings().to_vec();
+        timings.push(("view", view_time));
 
         let start = Instant::now();
-        let grasp_scene = grasp_scene(&scene, target.as_ref())?;
+        let mut grasp_scene = grasp_scene(&scene, target.as_ref())?;
+        grasp_scene.view = view;
         timings.push(("index", start.elapsed()));
 
         let wanted = params.max_grasps;
         // Recording draws every candidate and every refused frame; nothing else changes.
         params.sampler.keep_rejected = observed;
+        // The hand is checked along the approach it will move along.
+        params.sampler.pregrasp_distance = motion.pregrasp_distance as f32;
         if reach.is_some() {
             // Ask for more: some will be out of the arm's reach.
             params.max_grasps = wanted.saturating_mul(3);

@@ -165,7 +165,7 @@ fn standing_cylinder_grasps_close_level_across_its_diameter() {
     check_common(&out, &gripper);
     for g in &out.grasps {
         let axis = closing(g);
-        // 10 cm tall is past the opening: every grasp closes across the diameter, level.
+        // 10 cm tall is past the opening: every grasp closes level, no wider than the diameter.
         assert!(
             angle_deg(&axis, &Vector3::z()) > 75.0,
             "closing {axis:?} not level"
@@ -178,11 +178,16 @@ fn standing_cylinder_grasps_close_level_across_its_diameter() {
             );
         }
         let width = f64::from(g.grasp.candidate.width);
-        assert!(
-            width > 2.0 * radius - SHORT && width < 2.0 * radius + OVER,
-            "width {width}"
-        );
+        assert!(width < 2.0 * radius + OVER, "width {width}");
     }
+    // The best closes across the diameter. (A grasp over the far half of the top measures the
+    // chord of the top's rim between its contacts: the side below it faces away from the
+    // camera, so the fingers, in seen free space either side, close on the wider chord below.)
+    let width = f64::from(out.grasps[0].grasp.candidate.width);
+    assert!(
+        width > 2.0 * radius - SHORT && width < 2.0 * radius + OVER,
+        "best width {width}"
+    );
 }
 
 #[test]

@@ -314,6 +314,7 @@ fn counts(p: &PerceptionCounts, k: &GraspCounts) -> pb::PlanCounts {
         kept: k.kept,
         workspace_rejected: k.workspace_rejected,
         candidates: k.candidates,
+        unseen: k.unseen,
     }
 }
 

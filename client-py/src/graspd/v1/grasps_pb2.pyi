@@ -270,7 +270,7 @@ class StageTiming(_message.Message):
     def __init__(self, stage: _Optional[str] = ..., duration_ms: _Optional[float] = ...) -> None: ...
 
 class PlanCounts(_message.Message):
-    __slots__ = ("input_points", "invalid_points", "workspace_points", "voxel_points", "outlier_points", "table_points", "objects", "sampled", "collided", "empty", "out_of_range", "approach_rejected", "unreachable", "suppressed", "kept", "workspace_rejected", "candidates")
+    __slots__ = ("input_points", "invalid_points", "workspace_points", "voxel_points", "outlier_points", "table_points", "objects", "sampled", "collided", "empty", "out_of_range", "approach_rejected", "unreachable", "suppressed", "kept", "workspace_rejected", "candidates", "unseen")
     INPUT_POINTS_FIELD_NUMBER: _ClassVar[int]
     INVALID_POINTS_FIELD_NUMBER: _ClassVar[int]
     WORKSPACE_POINTS_FIELD_NUMBER: _ClassVar[int]
@@ -288,6 +288,7 @@ class PlanCounts(_message.Message):
     KEPT_FIELD_NUMBER: _ClassVar[int]
     WORKSPACE_REJECTED_FIELD_NUMBER: _ClassVar[int]
     CANDIDATES_FIELD_NUMBER: _ClassVar[int]
+    UNSEEN_FIELD_NUMBER: _ClassVar[int]
     input_points: int
     invalid_points: int
     workspace_points: int
@@ -305,7 +306,8 @@ class PlanCounts(_message.Message):
     kept: int
     workspace_rejected: int
     candidates: int
-    def __init__(self, input_points: _Optional[int] = ..., invalid_points: _Optional[int] = ..., workspace_points: _Optional[int] = ..., voxel_points: _Optional[int] = ..., outlier_points: _Optional[int] = ..., table_points: _Optional[int] = ..., objects: _Optional[int] = ..., sampled: _Optional[int] = ..., collided: _Optional[int] = ..., empty: _Optional[int] = ..., out_of_range: _Optional[int] = ..., approach_rejected: _Optional[int] = ..., unreachable: _Optional[int] = ..., suppressed: _Optional[int] = ..., kept: _Optional[int] = ..., workspace_rejected: _Optional[int] = ..., candidates: _Optional[int] = ...) -> None: ...
+    unseen: int
+    def __init__(self, input_points: _Optional[int] = ..., invalid_points: _Optional[int] = ..., workspace_points: _Optional[int] = ..., voxel_points: _Optional[int] = ..., outlier_points: _Optional[int] = ..., table_points: _Optional[int] = ..., objects: _Optional[int] = ..., sampled: _Optional[int] = ..., collided: _Optional[int] = ..., empty: _Optional[int] = ..., out_of_range: _Optional[int] = ..., approach_rejected: _Optional[int] = ..., unreachable: _Optional[int] = ..., suppressed: _Optional[int] = ..., kept: _Optional[int] = ..., workspace_rejected: _Optional[int] = ..., candidates: _Optional[int] = ..., unseen: _Optional[int] = ...) -> None: ...
 
 class PlanGraspsResponse(_message.Message):
     __slots__ = ("grasps", "timings", "counts", "plane_a", "plane_b", "plane_c", "plane_d", "ranking", "gripper_name", "gripper")

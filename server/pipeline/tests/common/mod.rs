@@ -24,7 +24,16 @@ pub fn frame_of(primitives: Vec<Primitive>, azimuth: f64) -> Rendered {
     let tilt = 55f64.to_radians();
     let reach = 0.6 / tilt.tan();
     let eye = Point3::new(reach * azimuth.sin(), -reach * azimuth.cos(), 0.6);
-    let scene = SyntheticScene {
+    render(&scene_from(&eye, &Point3::origin(), primitives))
+}
+
+/// A D435 (640 × 480, fx = fy = 385, noisy) at `eye` looking at `target`, over `primitives`.
+pub fn scene_from(
+    eye: &Point3<f64>,
+    target: &Point3<f64>,
+    primitives: Vec<Primitive>,
+) -> SyntheticScene {
+    SyntheticScene {
         intrinsics: CameraIntrinsics {
             width: 640,
             height: 480,
@@ -33,12 +42,16 @@ pub fn frame_of(primitives: Vec<Primitive>, azimuth: f64) -> Rendered {
             cx: 320.0,
             cy: 240.0,
         },
-        world_from_camera: look_at(&eye, &Point3::origin()),
+        world_from_camera: look_at(eye, target),
         primitives,
         max_range: 3.0,
         noise: true,
         seed: 3,
-    };
+    }
+}
+
+/// The frame `scene` renders, as a uint16 depth image.
+pub fn render(scene: &SyntheticScene) -> Rendered {
     let depth = scene.render().uint16_millimetres();
     Rendered {
         frame: Frame::Depth {
