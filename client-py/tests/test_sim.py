@@ -595,3 +595,18 @@ def test_clutter_clearing_runs() -> None:
             if result.success:
                 scene.remove_object(body_id)
             scene.settle()
+
+
+def test_trials_move_as_the_plan_says() -> None:
+    from types import SimpleNamespace
+
+    from graspd.sim.trial import TrialOptions
+
+    planned = SimpleNamespace(approach_distance=0.05, lift_distance=0.3, opening=0.07)
+    options = TrialOptions.executing(planned)
+    assert (options.pre_grasp_distance, options.lift_height, options.open_width) == (
+        0.05, 0.3, 0.07)
+    # A server that does not report the motion leaves the protocol's.
+    old = TrialOptions.executing(SimpleNamespace(approach_distance=0.0, lift_distance=0.0,
+                                                 opening=0.0))
+    assert old == TrialOptions()

@@ -22,7 +22,7 @@ def _grasp_demo(client: Client, seed: int) -> None:
     from graspd.sim.camera import SimulatedD435, sample_camera_pose
     from graspd.sim.objects import object_specs
     from graspd.sim.scene import make_scene
-    from graspd.sim.trial import run_grasp_trial
+    from graspd.sim.trial import TrialOptions, run_grasp_trial
 
     with make_scene(object_specs("700-999", seed=seed), seed=seed, count=4) as scene:
         names = ", ".join(o.name for o in scene.objects.values())
@@ -47,7 +47,8 @@ def _grasp_demo(client: Client, seed: int) -> None:
             _print("no grasp to execute")
             return
         best = result.grasps[0]
-        trial = run_grasp_trial(scene, best.tcp_in_world, best.width)
+        trial = run_grasp_trial(scene, best.tcp_in_world, best.width,
+                                options=TrialOptions.executing(best))
         verdict = "held" if trial.success else f"failed ({trial.failure})"
         _print(f"executed #0 in PyBullet: {verdict}; object {trial.object_height:.3f} m above "
                "the table")

@@ -220,7 +220,7 @@ def run_scene(client: Any, specs: Sequence[Any], config: EvalConfig, scene_index
     """Build scene ``scene_index`` from its seed and clear it with ``ranking``."""
     from graspd.sim.camera import D435Options, SimulatedD435, sample_camera_pose
     from graspd.sim.scene import make_scene
-    from graspd.sim.trial import run_grasp_trial
+    from graspd.sim.trial import TrialOptions, run_grasp_trial
 
     scene_seed = _seed(config.seed, scene_index, 1)
     scene = make_scene(specs, seed=scene_seed, count=config.clutter, area=config.area,
@@ -262,7 +262,8 @@ def run_scene(client: Any, specs: Sequence[Any], config: EvalConfig, scene_index
             any_success, failure, tries, held_name = False, None, 0, None
             for grasp in grasps[: 1 + config.retries]:
                 tries += 1
-                result = run_grasp_trial(scene, grasp.tcp_in_world, grasp.width)
+                result = run_grasp_trial(scene, grasp.tcp_in_world, grasp.width,
+                                         options=TrialOptions.executing(grasp))
                 if first is None:
                     first = result.success
                     failure = None if result.success else str(result.failure)

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import enum
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -28,6 +29,7 @@ from graspd.sim.scene import TABLE_TOP_Z, Scene
 
 __all__ = [
     "Failure",
+    "PlannedMotion",
     "TrialOptions",
     "TrialResult",
     "run_grasp_trial",
@@ -53,6 +55,19 @@ class Failure(enum.StrEnum):
     """The object was held after the hold but not after the shake."""
 
 
+class PlannedMotion(Protocol):
+    """What a trial reads of a planned grasp to move as it says (``graspd.Grasp`` has it)."""
+
+    @property
+    def approach_distance(self) -> float: ...
+
+    @property
+    def lift_distance(self) -> float: ...
+
+    @property
+    def opening(self) -> float: ...
+
+
 @dataclass(frozen=True)
 class TrialOptions:
     """Motions and thresholds of a trial (defaults: PROTOCOLS §2)."""
@@ -73,6 +88,19 @@ class TrialOptions:
     blocked_tolerance: float = 0.01
     """Distance (m) from the grasp pose beyond which the stopped hand counts as blocked."""
     max_force: float = 100.0
+
+    @classmethod
+    def executing(cls, grasp: PlannedMotion) -> TrialOptions:
+        """The protocol's options moved as the plan says: its approach distance, lift and
+        opening (each grasp of PlanGrasps carries them). A field a server left at 0 (one that
+        does not report it) keeps the protocol's value."""
+        defaults = cls()
+        return replace(
+            defaults,
+            pre_grasp_distance=grasp.approach_distance or defaults.pre_grasp_distance,
+            lift_height=grasp.lift_distance or defaults.lift_height,
+            open_width=grasp.opening or defaults.open_width,
+        )
     """Force limit (N) of the constraint that moves the hand."""
 
 

@@ -401,7 +401,7 @@ def generate_scene(client: Any, config: GraspDataConfig, index: int,
 
     from graspd.sim.camera import D435Options, SimulatedD435, sample_camera_pose
     from graspd.sim.scene import SceneStyle, make_scene
-    from graspd.sim.trial import run_grasp_trial
+    from graspd.sim.trial import TrialOptions, run_grasp_trial
 
     pool = training_specs(config.seed, hard_count=config.hard_count) if specs is None else [
         check_training_spec(s) for s in specs]
@@ -462,7 +462,8 @@ def generate_scene(client: Any, config: GraspDataConfig, index: int,
             p.restoreState(stateId=state, physicsClientId=scene.client_id)
             restore += time.perf_counter() - t
             t = time.perf_counter()
-            result = run_grasp_trial(scene, grasp.tcp_in_world, grasp.width)
+            result = run_grasp_trial(scene, grasp.tcp_in_world, grasp.width,
+                                     options=TrialOptions.executing(grasp))
             trials += time.perf_counter() - t
             shard.candidates.append(Candidate(
                 ranking=ranking, rank_index=i, grasp_in_world=grasp.pose_in_world,
