@@ -105,6 +105,16 @@ pub fn tolerance(field: &str, value: f64, default: f64) -> Result<f64, Status> {
     }
 }
 
+/// A count on the wire (saturating: a `u32` field).
+pub fn count(n: usize) -> u32 {
+    u32::try_from(n).unwrap_or(u32::MAX)
+}
+
+/// A duration on the wire in whole microseconds (saturating: a `u32` field).
+pub fn micros(duration: std::time::Duration) -> u32 {
+    u32::try_from(duration.as_micros()).unwrap_or(u32::MAX)
+}
+
 /// A robot's description on the wire.
 pub fn robot_info(robot: &Robot) -> pb::RobotInfo {
     let chain = &robot.chain;

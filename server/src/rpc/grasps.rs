@@ -12,7 +12,7 @@ use graspd_pipeline::{
 use nalgebra::{Isometry3, Point3, Vector3};
 use tonic::Status;
 
-use super::convert::{optional_isometry, pose};
+use super::convert::{count, optional_isometry, pose};
 use super::pb;
 use super::pb::plan_grasps_request as wire;
 use super::status::{ApiError, invalid};
@@ -214,10 +214,6 @@ fn vector(p: &Point3<f32>) -> pb::Vector3 {
     }
 }
 
-fn count(n: usize) -> u32 {
-    u32::try_from(n).unwrap_or(u32::MAX)
-}
-
 /// The answer on the wire.
 fn response(out: &PlanOut) -> pb::PlanGraspsResponse {
     let camera_from_world = out.world_from_camera.inverse();
@@ -226,7 +222,14 @@ fn response(out: &PlanOut) -> pb::PlanGraspsResponse {
         grasps: out
             .grasps
             .iter()
-            .map(|g| grasp(g, &out.motion, &camera_from_world))
+            .map(|g| {
+                grasp(
+                    g,
+                    &out.motion,
+                    &camera_from_world,
+                    &camera_from_world.cast(),
+                )
+            })
             .collect(),
         timings: out
             .timings
@@ -252,10 +255,14 @@ fn response(out: &PlanOut) -> pb::PlanGraspsResponse {
     }
 }
 
-fn grasp(g: &GraspOut, motion: &GraspMotion, camera_from_world: &Isometry3<f64>) -> pb::Grasp {
+fn grasp(
+    g: &GraspOut,
+    motion: &GraspMotion,
+    camera_from_world: &Isometry3<f64>,
+    camera_from_world_f32: &Isometry3<f32>,
+) -> pb::Grasp {
     let q = &g.grasp.quality;
     let c = &g.grasp.candidate;
-    let camera_from_world_f32: Isometry3<f32> = camera_from_world.cast();
     let joints = |q: &graspd_kinematics::JointVector| pb::JointPositions {
         positions: q.as_slice().to_vec(),
     };

@@ -14,7 +14,7 @@ use nalgebra::Isometry3;
 use tonic::Status;
 
 use super::convert::{
-    isometry, joints_within_limits, optional_isometry, pose, robot_info, tolerance,
+    count, isometry, joints_within_limits, micros, optional_isometry, pose, robot_info, tolerance,
 };
 use super::pb;
 use super::status::{ApiError, invalid};
@@ -151,14 +151,6 @@ pub async fn solve_ik(
     let cancelled = Arc::new(AtomicBool::new(false));
     let _guard = CancelOnDrop(Arc::clone(&cancelled));
     tokio::task::spawn_blocking(move || call.solve(&cancelled)).await?
-}
-
-fn micros(duration: Duration) -> u32 {
-    u32::try_from(duration.as_micros()).unwrap_or(u32::MAX)
-}
-
-fn count(n: usize) -> u32 {
-    u32::try_from(n).unwrap_or(u32::MAX)
 }
 
 /// One target's answer: solved, unreachable or out of time are results; the rest are errors.

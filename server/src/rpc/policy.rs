@@ -8,13 +8,10 @@ use std::task::{Context, Poll, ready};
 use tokio_stream::Stream;
 use tonic::{Status, Streaming};
 
+use super::convert::micros;
 use super::pb;
 use super::status::{ApiError, invalid};
-use crate::learned::{Actions, LoadedModel, ModelRegistry};
-
-fn micros(actions: &Actions) -> u32 {
-    u32::try_from(actions.inference.as_micros()).unwrap_or(u32::MAX)
-}
+use crate::learned::{LoadedModel, ModelRegistry};
 
 /// StepPolicy: a batch of observations (`batch_size` rows, 0 meaning 1) → actions.
 pub fn step_policy(
@@ -25,7 +22,7 @@ pub fn step_policy(
     let rows = request.batch_size.max(1) as usize;
     let actions = model.act("observations", &request.observations, rows)?;
     Ok(pb::StepPolicyResponse {
-        inference_us: micros(&actions),
+        inference_us: micros(actions.inference),
         batch_size: u32::try_from(rows).unwrap_or(u32::MAX),
         action_dim: u32::try_from(actions.dim).unwrap_or(u32::MAX),
         actions: actions.values,
@@ -103,7 +100,7 @@ fn step_stream(
     let actions = model.act("observation", &request.observation, 1)?;
     Ok(pb::PolicyStreamResponse {
         sequence: request.sequence,
-        inference_us: micros(&actions),
+        inference_us: micros(actions.inference),
         action: actions.values,
     })
 }
