@@ -13,7 +13,7 @@ export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export GRASPD_BIN ?= $(CURDIR)/target/debug/graspd
 CARGO ?= cargo
 
-.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik bench-plan bench-rpc bench-policy train-policy grasp-data clean
+.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik bench-plan bench-plan-instructions bench-rpc bench-policy train-policy grasp-data clean
 
 help:
 	@echo "make demo     start a server, query it, stop it"
@@ -85,6 +85,12 @@ bench-ik: $(STAMP)
 bench-plan: release
 	$(PY) -m graspd.bench_plan
 	$(call low_latency,$(PY) -m graspd.bench_plan --gpd-calls 0)
+
+# PlanGrasps in instructions (callgrind), for comparing builds on a noisy machine; BINARIES
+# names them (default: the release build).
+BINARIES ?= $(CURDIR)/target/release/graspd
+bench-plan-instructions: release
+	$(PY) -m graspd.bench_plan_instructions $(foreach b,$(BINARIES),--binary $(b))
 
 # SolveIK single vs batch, StepPolicy and StreamPolicy (1 kHz) over loopback, in-process server.
 bench-rpc: $(STAMP) $(TESTDATA)/affine.pt
