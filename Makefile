@@ -13,7 +13,7 @@ export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export GRASPD_BIN ?= $(CURDIR)/target/debug/graspd
 CARGO ?= cargo
 
-.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik bench-plan bench-plan-instructions bench-rpc bench-policy train-policy grasp-data clean
+.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik bench-plan bench-plan-instructions bench-rpc bench-policy train-policy grasp-data train-grasp-model clean
 
 help:
 	@echo "make demo     start a server, query it, stop it"
@@ -22,6 +22,7 @@ help:
 	@echo "make proto    regenerate the Python stubs from proto/"
 	@echo "make train-policy  retrain the GraspLift policy shipped in models/"
 	@echo "make grasp-data    grasp-success labels from physics (training objects), resumable"
+	@echo "make train-grasp-model  grasp-data, server features, a grasp-quality model in models/"
 	@echo "make bench    benchmarks (bench-ik: IK protocol, bench-plan: PlanGrasps latency)"
 
 $(STAMP): client-py/requirements.txt client-py/pyproject.toml
@@ -107,11 +108,25 @@ bench-policy: release
 	$(PY) -m graspd.bench_policy --model grasp_lift
 	$(call low_latency,$(PY) -m graspd.bench_policy --model grasp_lift)
 
-# Grasp-success labels from physics on training objects only (graspd.train.grasp_data): 200
-# scenes x up to 16 candidates, about 15 min on 2 workers; resumable (written scenes are skipped).
+# Grasp-success labels from physics on training objects only (graspd.train.grasp_data): SCENES
+# scenes x up to 16 candidates, about 15 min for 200 on 2 workers; resumable (written scenes are
+# skipped).
+SCENES ?= 200
 grasp-data: release
 	GRASPD_BIN=$(CURDIR)/target/release/graspd $(PY) -m graspd.train grasp-data \
-	  --out runs/grasp_data --scenes 200 --workers 2
+	  --out runs/grasp_data --scenes $(SCENES) --workers 2
+
+# A grasp-quality model: the labels above, the server's features of every labelled candidate
+# (graspd.train.features, resumable), then training split by object and the export
+# (graspd.train.grasp_model): models/grasp_quality.pt, .toml and .summary.json; TensorBoard logs
+# in runs/grasp_model/tb.
+train-grasp-model: release
+	GRASPD_BIN=$(CURDIR)/target/release/graspd $(PY) -m graspd.train grasp-data \
+	  --out runs/grasp_data --scenes $(SCENES) --workers 2
+	GRASPD_BIN=$(CURDIR)/target/release/graspd $(PY) -m graspd.train features \
+	  --data runs/grasp_data --workers 2
+	$(PY) -m graspd.train grasp-model --data runs/grasp_data --out models \
+	  --name grasp_quality --tensorboard runs/grasp_model/tb
 
 clean:
 	$(CARGO) clean

@@ -313,7 +313,7 @@ fn forward_rows(
     torch_threads: usize,
 ) -> anyhow::Result<Vec<Row>> {
     graspd::learned::set_cpu_threads(torch_threads);
-    let registry = graspd::learned::ModelRegistry::load_dir(models_dir, tch::Device::Cpu)?;
+    let registry = graspd::learned::ModelRegistry::load_dir(models_dir, tch::Device::Cpu);
     let loaded = registry
         .get(policy)
         .ok_or_else(|| anyhow::anyhow!("no {policy}"))?;

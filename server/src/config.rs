@@ -53,6 +53,9 @@ pub struct Config {
     pub models_dir: PathBuf,
     /// Folder of built-in robot descriptions (`robots.toml` and the files it names).
     pub robots_dir: PathBuf,
+    /// The grasp-quality model that ranks PlanGrasps calls naming none (empty: the first
+    /// loaded, by name).
+    pub grasp_model: String,
     /// Where models run.
     pub device: DeviceChoice,
     /// libtorch's intra-op threads on the CPU (small models answer fastest on one).
@@ -91,6 +94,7 @@ impl Default for Config {
             shutdown_grace_secs: 30.0,
             models_dir: PathBuf::from("models"),
             robots_dir: PathBuf::from("robots"),
+            grasp_model: String::new(),
             device: DeviceChoice::Auto,
             torch_threads: 1,
             low_latency: false,

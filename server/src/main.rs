@@ -61,6 +61,9 @@ struct ServeArgs {
     /// Folder of built-in robots.
     #[arg(long, env = "GRASPD_ROBOTS_DIR")]
     robots_dir: Option<PathBuf>,
+    /// The grasp-quality model of requests that name none.
+    #[arg(long, env = "GRASPD_GRASP_MODEL")]
+    grasp_model: Option<String>,
     /// Where models run.
     #[arg(long, env = "GRASPD_DEVICE")]
     device: Option<DeviceChoice>,
@@ -123,6 +126,7 @@ impl ServeArgs {
             shutdown_grace_secs,
             models_dir,
             robots_dir,
+            grasp_model,
             device,
             torch_threads,
             low_latency,

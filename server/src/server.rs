@@ -153,10 +153,20 @@ fn latency_request(config: &Config) -> anyhow::Result<Option<CpuLatencyRequest>>
 fn planner(config: &Config) -> anyhow::Result<(Planner, Arc<Inspector>)> {
     let device = learned::resolve_device(config.device)?;
     learned::set_cpu_threads(config.torch_threads);
-    let models = ModelRegistry::load_dir(&config.models_dir, device)?;
+    let models = ModelRegistry::load_dir(&config.models_dir, device);
+    for refused in models.refused() {
+        tracing::error!(path = %refused.path.display(), reason = %refused.reason, "model refused");
+    }
+    let scorers = models.scorers(Some(config.grasp_model.as_str()).filter(|n| !n.is_empty()));
+    if !config.grasp_model.is_empty() && scorers.default_name() != Some(&config.grasp_model) {
+        tracing::error!(grasp_model = %config.grasp_model, loaded = ?scorers.names(),
+            "the configured grasp model is not loaded; the default is the first loaded");
+    }
     tracing::info!(
         device = learned::device_name(device),
         models = ?models.names(),
+        refused = models.refused().len(),
+        grasp_model = scorers.default_name().unwrap_or("none: learned ranking is refused"),
         models_dir = %config.models_dir.display(),
         "models loaded"
     );
@@ -164,8 +174,7 @@ fn planner(config: &Config) -> anyhow::Result<(Planner, Arc<Inspector>)> {
         .with_context(|| format!("robots_dir {}", config.robots_dir.display()))?;
     tracing::info!(robots = ?robots.names(), robots_dir = %config.robots_dir.display(), "robots loaded");
     let inspector = Arc::new(Inspector::open(&config.rerun)?);
-    // No grasp-quality model ships yet: learned ranking answers FAILED_PRECONDITION.
-    let pipeline = Pipeline::new(Arc::new(robots), None, Arc::clone(&inspector) as _);
+    let pipeline = Pipeline::new(Arc::new(robots), scorers, Arc::clone(&inspector) as _);
     let planner = Planner::new(Arc::new(models), pipeline);
     Ok((planner, inspector))
 }

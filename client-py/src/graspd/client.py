@@ -87,6 +87,10 @@ class ModelInfo:
     output_dim: int
     device: str
     manifest: str
+    feature_spec: str = ""
+    """The feature layout a grasp-quality model takes (empty for policies)."""
+    is_default: bool = False
+    """Whether PlanGrasps ranks with it when a request names no model."""
 
 
 @dataclass(frozen=True)
@@ -172,6 +176,9 @@ class Grasp:
     opening: float
     lift_tcp_in_world: npt.NDArray[np.float64]
     lift_distance: float
+    features: npt.NDArray[np.float32] | None = None
+    """Its grasp-quality features (``return_features``), laid out as the result's
+    ``feature_spec`` says; ``None`` when not asked for."""
 
 
 @dataclass(frozen=True)
@@ -234,6 +241,10 @@ class PlanResult:
     table_plane: tuple[float, float, float, float]
     ranking: str
     gripper: GripperGeometry | None = None
+    feature_spec: str = ""
+    """The layout of every grasp's ``features`` when they were asked for."""
+    grasp_model: str = ""
+    """The grasp-quality model that ranked the grasps (learned ranking), else empty."""
 
 
 def _plan_result(response: grasps_pb2.PlanGraspsResponse) -> PlanResult:
@@ -247,6 +258,8 @@ def _plan_result(response: grasps_pb2.PlanGraspsResponse) -> PlanResult:
         table_plane=(response.plane_a, response.plane_b, response.plane_c, response.plane_d),
         ranking=grasps_pb2.Ranking.Name(response.ranking).removeprefix("RANKING_"),
         gripper=gripper,
+        feature_spec=response.feature_spec,
+        grasp_model=response.grasp_model,
     )
 
 
@@ -278,6 +291,7 @@ def _grasp(g: grasps_pb2.Grasp) -> Grasp:
         opening=g.opening,
         lift_tcp_in_world=matrix_from_pose(g.lift_tcp_in_world),
         lift_distance=g.lift_distance,
+        features=np.asarray(g.features, dtype=np.float32) if len(g.features) else None,
     )
 
 
@@ -610,6 +624,8 @@ class Client:
         world_from_base: npt.ArrayLike | None = None,
         pregrasp_distance: float = 0.0,
         lift_distance: float = 0.0,
+        grasp_model: str = "",
+        return_features: bool = False,
         timeout: float | None = None,
     ) -> PlanResult:
         """Ranked grasps from a cloud (``points``: (N, 3) metres, camera frame) or a depth image
@@ -622,12 +638,15 @@ class Client:
         the motion every grasp carries and, with a ``robot``, the path that must be reachable;
         ``robot`` with ``world_from_base`` keeps only reachable grasps and attaches joint paths.
         ``gripper`` is a built-in gripper's name or a :class:`GripperGeometry` of its own; the
-        result's ``gripper`` is the one the server planned for.
+        result's ``gripper`` is the one the server planned for. ``grasp_model`` names the
+        grasp-quality model of learned ranking (empty: the server's default);
+        ``return_features`` asks for each grasp's model inputs (``Grasp.features``).
         """
         if ranking not in _RANKINGS:
             raise ValueError(f"ranking: expected one of {sorted(_RANKINGS)}, got {ranking!r}")
         request = grasps_pb2.PlanGraspsRequest(ranking=_RANKINGS[ranking], max_grasps=max_grasps,
-                                               seed=seed)
+                                               seed=seed, grasp_model=grasp_model,
+                                               return_features=return_features)
         if isinstance(gripper, GripperGeometry):
             request.gripper_geometry.CopyFrom(gripper.to_proto())
         else:
@@ -731,6 +750,6 @@ class Client:
         kinds = {1: "grasp_quality", 2: "policy"}
         return [
             ModelInfo(m.name, kinds.get(m.kind, "unknown"), m.input_dim, m.output_dim, m.device,
-                      m.manifest)
+                      m.manifest, m.feature_spec, m.is_default)
             for m in response.models
         ]

@@ -178,6 +178,17 @@ impl DepthView {
         self.rotation * direction_in_world
     }
 
+    /// The depth measured on the pixel an optical-frame point projects to: `None` out of view,
+    /// `Some(0.0)` on a pixel without depth.
+    #[must_use]
+    #[inline]
+    pub fn depth_at(&self, point_in_camera: &Point3<f32>) -> Option<f32> {
+        self.pinhole
+            .pixel(point_in_camera)
+            .and_then(|pixel| self.depth.get(pixel))
+            .copied()
+    }
+
     /// What the view says of a world point, allowing it `margin` metres (along the optical
     /// axis) behind the measured surface.
     #[must_use]
@@ -191,11 +202,7 @@ impl DepthView {
     #[must_use]
     #[inline]
     pub fn seen_in_camera(&self, point_in_camera: &Point3<f32>, margin: f32) -> Seen {
-        let Some(&depth) = self
-            .pinhole
-            .pixel(point_in_camera)
-            .and_then(|pixel| self.depth.get(pixel))
-        else {
+        let Some(depth) = self.depth_at(point_in_camera) else {
             return Seen::OutOfView;
         };
         if depth == 0.0 {

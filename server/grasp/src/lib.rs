@@ -16,6 +16,7 @@
 pub mod candidate;
 pub mod constraints;
 pub mod counts;
+pub mod features;
 pub mod gripper;
 pub mod metrics;
 pub mod nms;
@@ -27,11 +28,14 @@ pub mod visibility;
 pub use candidate::{Candidate, Rejection};
 pub use constraints::{ApproachCone, Constraints};
 pub use counts::GraspCounts;
+pub use features::{FEATURE_LEN, FEATURE_SPEC, FeatureContext};
 pub use graspd_geometry::{Aabb, DepthView, Plane, Seen};
 pub use gripper::{Gripper, GripperError};
 pub use metrics::{FRICTION_GRID, Quality};
 pub use nms::NmsParams;
-pub use planner::{PlanError, PlanParams, PlannedGrasp, Planning, Ranking, Scorer, plan};
+pub use planner::{
+    LEARNED_FRONT, PlanError, PlanParams, PlannedGrasp, Planning, Ranking, Scorer, plan,
+};
 pub use sampler::{RejectedFrame, SamplerParams};
 pub use scene::GraspScene;
 pub use visibility::VisibilityParams;

@@ -1,7 +1,8 @@
 //! The grasp planner: sample candidates, pre-score every one cheaply, order them (by the
-//! pre-score, a learned [`Scorer`], or a seeded random order as the baseline), compute the full
+//! pre-score, by a learned [`Scorer`] re-ranking the pre-score's front on the
+//! [`features`](crate::features), or a seeded random order as the baseline), compute the full
 //! analytic quality on the front of that order, suppress near-duplicates in SE(3), and return
-//! the top K with their scores and the call's [`GraspCounts`].
+//! the top K with their scores, their features when asked for, and the call's [`GraspCounts`].
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
@@ -14,24 +15,21 @@ use rand_chacha::ChaCha8Rng;
 use crate::candidate::Candidate;
 use crate::constraints::Constraints;
 use crate::counts::GraspCounts;
+use crate::features::{FEATURE_LEN, FeatureContext};
 use crate::gripper::Gripper;
 use crate::metrics::{self, FRICTION_GRID, Quality};
 use crate::nms::{self, NmsParams};
 use crate::sampler::{self, RejectedFrame, SamplerParams};
 use crate::scene::GraspScene;
 
-/// Scores candidates with a learned model: a success probability in [0, 1] each.
+/// Scores candidates with a learned model: a success probability in [0, 1] each, from the
+/// candidates' [`features`](crate::features) ([`FEATURE_LEN`] values a row, row-major).
 pub trait Scorer: Send + Sync {
-    /// One score per candidate, in order.
+    /// One score per row of `features`, in order.
     ///
     /// # Errors
     /// Why the model could not score (the planner reports it as [`PlanError::Scorer`]).
-    fn score(
-        &self,
-        scene: &GraspScene,
-        gripper: &Gripper,
-        candidates: &[Candidate],
-    ) -> Result<Vec<f32>, String>;
+    fn score(&self, features: &[f32], rows: usize) -> Result<Vec<f32>, String>;
 }
 
 /// How the result is ordered.
@@ -58,7 +56,15 @@ pub struct PlanParams {
     pub max_grasps: usize,
     /// What the result is ordered by.
     pub ranking: Ranking,
+    /// Candidates a learned scorer re-ranks: the pre-score's first this many.
+    pub learned_front: usize,
+    /// Whether each returned grasp carries its features.
+    pub features: bool,
 }
+
+/// The pre-score's front a learned scorer re-ranks by default: enough to reach past the
+/// pre-score's mistakes, few enough for one batched forward pass of a few milliseconds.
+pub const LEARNED_FRONT: usize = 256;
 
 impl Default for PlanParams {
     fn default() -> Self {
@@ -68,6 +74,8 @@ impl Default for PlanParams {
             nms: NmsParams::default(),
             max_grasps: 10,
             ranking: Ranking::Analytic,
+            learned_front: LEARNED_FRONT,
+            features: false,
         }
     }
 }
@@ -85,6 +93,8 @@ pub struct PlannedGrasp {
     pub learned: Option<f32>,
     /// The score the result is ordered by, in [0, 1].
     pub rank: f32,
+    /// Its [`features`](crate::features) ([`FEATURE_LEN`] values), when asked for.
+    pub features: Option<Vec<f32>>,
 }
 
 /// The planner's answer.
@@ -216,9 +226,9 @@ pub fn plan(
     // A cheap analytic pre-score orders every candidate; the hull metrics run on the front.
     let start = Instant::now();
     let prescore = prescores(&candidates, scene, gripper);
+    let context = FeatureContext::new(scene, gripper, *camera_in_world);
     let ranked = rank(
-        scene,
-        gripper,
+        &context,
         params,
         &candidates,
         &prescore,
@@ -240,7 +250,14 @@ pub fn plan(
     let kept = nms::suppress(&poses, &params.nms, params.max_grasps);
     stages.push(("nms", start.elapsed()));
 
-    let grasps = assemble(&kept, &scored, &candidates, &ranked.learned, params.ranking);
+    let grasps = assemble(
+        &kept,
+        &scored,
+        &candidates,
+        &ranked.learned,
+        params.ranking,
+        params.features.then_some((&context, prescore.as_slice())),
+    );
     counts.kept = grasps.len() as u32;
     counts.suppressed = (scored.len() as u32).saturating_sub(counts.kept);
     let scored = if params.sampler.keep_rejected {
@@ -285,11 +302,12 @@ struct Ranked {
     learned: Vec<Option<f32>>,
 }
 
-/// Orders the candidates: by pre-score (analytic), by the scorer's scores (learned; its time is
-/// pushed as the "learned" stage), or shuffled by the seed (random). Ties go to the lower index.
+/// Orders the candidates: by pre-score (analytic), by the scorer's scores on the pre-score's
+/// first `params.learned_front` followed by the rest in pre-score order (learned; its time,
+/// features included, is pushed as the "learned" stage), or shuffled by the seed (random).
+/// Ties go to the lower index.
 fn rank(
-    scene: &GraspScene,
-    gripper: &Gripper,
+    context: &FeatureContext<'_>,
     params: &PlanParams,
     candidates: &[Candidate],
     prescore: &[f32],
@@ -306,21 +324,33 @@ fn rank(
         }
         Ranking::Analytic => sort_by(&mut order, prescore),
         Ranking::Learned => {
-            let start = Instant::now();
-            let scores = scorer
-                .ok_or(PlanError::NoScorer)?
-                .score(scene, gripper, candidates)
-                .map_err(PlanError::Scorer)?;
-            stages.push(("learned", start.elapsed()));
-            if scores.len() != candidates.len() {
-                return Err(PlanError::Scorer(format!(
-                    "{} scores for {} candidates",
-                    scores.len(),
-                    candidates.len()
-                )));
+            let scorer = scorer.ok_or(PlanError::NoScorer)?;
+            sort_by(&mut order, prescore);
+            let front = order.len().min(params.learned_front);
+            if front > 0 {
+                let start = Instant::now();
+                let rows = order.get(..front).unwrap_or_default();
+                let features = context.matrix(rows.iter().filter_map(|&i| {
+                    Some((candidates.get(i)?, prescore.get(i).copied().unwrap_or(0.0)))
+                }));
+                let scores = scorer.score(&features, front).map_err(PlanError::Scorer)?;
+                stages.push(("learned", start.elapsed()));
+                if scores.len() != front {
+                    return Err(PlanError::Scorer(format!(
+                        "{} scores for {front} candidates",
+                        scores.len(),
+                    )));
+                }
+                for (&i, &score) in rows.iter().zip(&scores) {
+                    if let Some(slot) = learned.get_mut(i) {
+                        *slot = Some(score);
+                    }
+                }
+                let by_learned: Vec<f32> = learned.iter().map(|s| s.unwrap_or(-1.0)).collect();
+                if let Some(head) = order.get_mut(..front) {
+                    sort_by(head, &by_learned);
+                }
             }
-            learned = scores.iter().map(|s| Some(*s)).collect();
-            sort_by(&mut order, &scores);
         }
     }
     Ok(Ranked { order, learned })
@@ -424,14 +454,15 @@ impl<'a> FullScore<'a> {
 }
 
 /// The returned grasps: the `kept` entries of `scored` (positions, best first) with their
-/// scores and the rank they are ordered by (the random ranking's rank falls linearly from 1 by
-/// position).
+/// scores, the rank they are ordered by (the random ranking's rank falls linearly from 1 by
+/// position) and, given the call's feature context and the pre-scores, their features.
 fn assemble(
     kept: &[usize],
     scored: &[Scored],
     candidates: &[Candidate],
     learned: &[Option<f32>],
     ranking: Ranking,
+    features: Option<(&FeatureContext<'_>, &[f32])>,
 ) -> Vec<PlannedGrasp> {
     let n = kept.len().max(1) as f32;
     kept.iter()
@@ -448,12 +479,23 @@ fn assemble(
                 Ranking::Learned => learned.unwrap_or(0.0),
                 Ranking::Random => 1.0 - position as f32 / n,
             };
+            let candidate = candidates.get(index)?;
+            let features = features.map(|(context, prescore)| {
+                let mut row = vec![0.0; FEATURE_LEN];
+                context.write(
+                    candidate,
+                    prescore.get(index).copied().unwrap_or(0.0),
+                    &mut row,
+                );
+                row
+            });
             Some(PlannedGrasp {
-                candidate: candidates.get(index)?.clone(),
+                candidate: candidate.clone(),
                 quality,
                 analytic,
                 learned,
                 rank,
+                features,
             })
         })
         .collect()
@@ -506,16 +548,12 @@ mod tests {
 
     struct Fixed;
     impl Scorer for Fixed {
-        fn score(
-            &self,
-            _: &GraspScene,
-            _: &Gripper,
-            candidates: &[Candidate],
-        ) -> Result<Vec<f32>, String> {
-            // Prefers grasps held lower on the object.
-            Ok(candidates
-                .iter()
-                .map(|c| 1.0 - c.world_from_grasp.translation.z * 10.0)
+        fn score(&self, features: &[f32], rows: usize) -> Result<Vec<f32>, String> {
+            // Prefers grasps held lower above the table (the centre-height term).
+            assert_eq!(features.len(), rows * FEATURE_LEN);
+            Ok(features
+                .chunks(FEATURE_LEN)
+                .map(|row| 1.0 - row[crate::features::GRID_LEN + 7] / 10.0)
                 .collect())
         }
     }

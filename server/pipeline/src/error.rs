@@ -28,6 +28,14 @@ pub enum PlanningError {
     /// Learned ranking was asked for and no grasp-quality model is loaded.
     #[error("ranking: LEARNED needs a grasp-quality model and none is loaded (see ListModels)")]
     NoModel,
+    /// The request names a grasp-quality model that is not loaded.
+    #[error("grasp_model: no grasp-quality model `{name}` is loaded; loaded: [{}]", loaded.join(", "))]
+    UnknownModel {
+        /// The name asked for.
+        name: String,
+        /// The loaded grasp-quality models.
+        loaded: Vec<String>,
+    },
     /// The perceived scene did not make a grasp scene (a broken invariant, not bad input).
     #[error(transparent)]
     Scene(#[from] graspd_grasp::scene::SceneError),

@@ -1,14 +1,12 @@
 //! The pipeline of one PlanGrasps call: settings resolved, frame decoded, scene perceived,
 //! grasps planned, placed as the hand a cell commands, and (with a robot) kept only where the
-//! arm reaches them. [`Pipeline`] holds what every call shares: the robots, the optional
-//! learned scorer and the observer.
+//! arm reaches them. [`Pipeline`] holds what every call shares: the robots, the learned
+//! scorers and the observer.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use graspd_grasp::{
-    GraspCounts, GraspScene, Gripper, PlanParams, PlannedGrasp, Planning, Ranking, Scorer,
-};
+use graspd_grasp::{GraspCounts, GraspScene, Gripper, PlanParams, PlannedGrasp, Planning, Ranking};
 use graspd_perception::{Aabb, PerceptionCounts, PerceptionParams, Plane, Scene};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 
@@ -18,6 +16,7 @@ use crate::motion::{GraspMotion, MotionPoses};
 use crate::observer::{Observer, PlanRecord};
 use crate::reach::{Reach, ReachOut};
 use crate::robots::RobotRegistry;
+use crate::scorers::{NamedScorer, Scorers};
 use crate::settings::{
     GraspSettings, GripperChoice, MotionSettings, PerceptionSettings, ReachSettings,
 };
@@ -45,6 +44,8 @@ pub struct PlanRequest {
     pub reach: Option<ReachSettings>,
     /// Seed of every random choice (RANSAC, sampling, random ranking).
     pub seed: u64,
+    /// The grasp-quality model of learned ranking (`None`: the default).
+    pub grasp_model: Option<String>,
 }
 
 /// A planned grasp with everything a cell needs.
@@ -88,6 +89,10 @@ pub struct PlanOut {
     pub gripper: Gripper,
     /// The camera in the world the call planned with (identity when the request gave none).
     pub world_from_camera: Isometry3<f64>,
+    /// The grasp-quality model that ranked the grasps (learned ranking).
+    pub grasp_model: Option<String>,
+    /// The layout of the grasps' features, when they were asked for.
+    pub feature_spec: Option<&'static str>,
 }
 
 /// The TCP relative to the grasp frame for a gripper at fingertip depth `depth`.
@@ -136,13 +141,15 @@ struct Call {
     params: PlanParams,
     motion: GraspMotion,
     reach: Option<Reach>,
+    /// The learned scorer and its name, when the ranking is learned.
+    scorer: Option<NamedScorer>,
 }
 
 /// What every PlanGrasps call shares.
 #[derive(Clone)]
 pub struct Pipeline {
     robots: Arc<RobotRegistry>,
-    scorer: Option<Arc<dyn Scorer>>,
+    scorers: Scorers,
     observer: Arc<dyn Observer>,
 }
 
@@ -150,25 +157,27 @@ impl std::fmt::Debug for Pipeline {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Pipeline")
             .field("robots", &self.robots)
-            .field("scorer", &self.scorer.is_some())
+            .field("scorers", &self.scorers)
             .field("observed", &self.observer.is_on())
             .finish()
     }
 }
 
 impl Pipeline {
-    /// A pipeline planning for these robots, ranking with `scorer` when learned ranking is
-    /// asked for, shown to `observer`.
-    pub fn new(
-        robots: Arc<RobotRegistry>,
-        scorer: Option<Arc<dyn Scorer>>,
-        observer: Arc<dyn Observer>,
-    ) -> Self {
+    /// A pipeline planning for these robots, ranking with one of `scorers` when learned
+    /// ranking is asked for, shown to `observer`.
+    pub fn new(robots: Arc<RobotRegistry>, scorers: Scorers, observer: Arc<dyn Observer>) -> Self {
         Self {
             robots,
-            scorer,
+            scorers,
             observer,
         }
+    }
+
+    /// The learned scorers it ranks with.
+    #[must_use]
+    pub fn scorers(&self) -> &Scorers {
+        &self.scorers
     }
 
     /// The robots it plans for.
@@ -195,10 +204,11 @@ impl Pipeline {
             // Without the camera pose "up" is unknown: take the dominant plane at any tilt.
             perception.plane_max_tilt = std::f32::consts::FRAC_PI_2;
         }
-        let params =
-            request
-                .grasp
-                .resolve(request.workspace, request.seed, self.scorer.is_some())?;
+        let scorer = self.scorers.pick(request.grasp_model.as_deref())?;
+        let params = request
+            .grasp
+            .resolve(request.workspace, request.seed, scorer.is_some())?;
+        let scorer = scorer.filter(|_| params.ranking == Ranking::Learned);
         let motion = request.motion.resolve()?;
         let reach = request
             .reach
@@ -217,6 +227,7 @@ impl Pipeline {
             params,
             motion,
             reach,
+            scorer,
         })
     }
 
@@ -232,6 +243,7 @@ impl Pipeline {
             mut params,
             motion,
             reach,
+            scorer,
         } = call;
         let cloud = frame.decode()?;
         // What the camera saw free, from the depth image (or the cloud's virtual image).
@@ -278,7 +290,7 @@ impl Pipeline {
             &gripper,
             &params,
             &scene.camera_in_world(),
-            self.scorer.as_deref(),
+            scorer.as_ref().map(|(_, scorer)| scorer.as_ref()),
         )?;
         timings.extend(planning.stages.iter().copied());
         let Planning {
@@ -308,6 +320,8 @@ impl Pipeline {
             motion,
             gripper,
             world_from_camera,
+            grasp_model: scorer.map(|(name, _)| name),
+            feature_spec: params.features.then_some(graspd_grasp::FEATURE_SPEC),
         };
         if observed {
             self.observer.observe(&PlanRecord {

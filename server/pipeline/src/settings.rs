@@ -250,6 +250,8 @@ pub struct GraspSettings {
     pub nms_angle: Option<f64>,
     pub max_grasps: Option<u32>,
     pub ranking: RankingChoice,
+    /// Whether each grasp carries its grasp-quality features (`return_features`).
+    pub features: bool,
 }
 
 impl GraspSettings {
@@ -310,6 +312,8 @@ impl GraspSettings {
             },
             max_grasps: self.max_grasps.unwrap_or(DEFAULT_GRASPS) as usize,
             ranking,
+            features: self.features,
+            ..PlanParams::default()
         })
     }
 }

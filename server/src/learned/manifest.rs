@@ -36,6 +36,10 @@ pub struct Manifest {
     /// Action bounds of a policy, one per output.
     #[serde(default)]
     pub action_high: Vec<f32>,
+    /// The feature layout a grasp-quality model takes (it must be the planner's,
+    /// [`graspd_grasp::FEATURE_SPEC`]).
+    #[serde(default)]
+    pub feature_spec: String,
     /// Free-form description: training data, metrics, normalisation.
     #[serde(default)]
     pub description: String,
@@ -67,6 +71,34 @@ impl Manifest {
                 )));
             }
         }
+        if manifest.kind == ModelKind::GraspQuality {
+            manifest.check_grasp_quality().map_err(load)?;
+        }
         Ok((manifest, text))
+    }
+
+    /// A grasp-quality model must take the planner's features and give one score each.
+    fn check_grasp_quality(&self) -> Result<(), String> {
+        use graspd_grasp::{FEATURE_LEN, FEATURE_SPEC};
+        if self.feature_spec != FEATURE_SPEC {
+            return Err(format!(
+                "feature_spec `{}` is not this server's `{FEATURE_SPEC}`: the model was trained \
+                 on other features; retrain it",
+                self.feature_spec
+            ));
+        }
+        if self.input_dim != FEATURE_LEN {
+            return Err(format!(
+                "input_dim {} is not the {FEATURE_LEN} values of `{FEATURE_SPEC}`",
+                self.input_dim
+            ));
+        }
+        if self.output_dim != 1 {
+            return Err(format!(
+                "output_dim {}: a grasp-quality model gives 1 score a candidate",
+                self.output_dim
+            ));
+        }
+        Ok(())
     }
 }

@@ -2,12 +2,14 @@
 //! choice, loading TorchScript files and their manifests, and running batched forward passes on
 //! row-major `f32` data.
 
+pub mod grasp;
 mod manifest;
 pub mod model;
 pub mod policy;
 
+pub use grasp::GraspModel;
 pub use manifest::{Manifest, ModelKind};
-pub use model::{LoadedModel, ModelRegistry, TorchModel};
+pub use model::{LoadedModel, ModelRegistry, RefusedModel, TorchModel};
 pub use policy::Actions;
 
 use std::cell::Cell;

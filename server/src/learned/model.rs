@@ -108,20 +108,33 @@ pub struct LoadedModel {
     pub model: TorchModel,
 }
 
-/// Every model found in the models folder, by name.
+/// A model the registry found and did not load, and why.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RefusedModel {
+    /// Its manifest.
+    pub path: PathBuf,
+    /// What was wrong (names the file and the problem).
+    pub reason: String,
+}
+
+/// Every model found in the models folder, by name, and the ones refused.
 #[derive(Debug, Default)]
 pub struct ModelRegistry {
     models: BTreeMap<String, Arc<LoadedModel>>,
+    refused: Vec<RefusedModel>,
 }
 
 impl ModelRegistry {
-    /// Loads every `*.toml` manifest in `dir` and the TorchScript file it names. A missing folder
-    /// is an empty registry; a broken manifest or model is an error (a server must not start
-    /// half-configured).
-    pub fn load_dir(dir: &Path, device: tch::Device) -> Result<Self, LearnedError> {
+    /// Loads every `*.toml` manifest in `dir` and the TorchScript file it names, and checks
+    /// each model on one row of zeros: it must run, answer its manifest's width, and answer
+    /// finite values. A missing folder is an empty registry. A model that fails any of this —
+    /// an unreadable or wrong manifest, a missing or corrupt file, a forward pass that throws
+    /// or answers NaN, a name already taken — is refused ([`ModelRegistry::refused`]) and the
+    /// others are served.
+    pub fn load_dir(dir: &Path, device: tch::Device) -> Self {
         let mut registry = Self::default();
         let Ok(entries) = std::fs::read_dir(dir) else {
-            return Ok(registry);
+            return registry;
         };
         let mut manifests: Vec<PathBuf> = entries
             .filter_map(Result::ok)
@@ -130,25 +143,64 @@ impl ModelRegistry {
             .collect();
         manifests.sort();
         for path in manifests {
-            let (manifest, manifest_text) = Manifest::read(&path)?;
-            let file = path.parent().unwrap_or(dir).join(&manifest.file);
-            let model = TorchModel::load(&manifest.name, &file, device)?;
-            if registry.models.contains_key(&manifest.name) {
-                return Err(LearnedError::Load {
+            match registry.load_one(dir, &path, device) {
+                Ok(loaded) => {
+                    registry
+                        .models
+                        .insert(loaded.manifest.name.clone(), Arc::new(loaded));
+                }
+                Err(err) => registry.refused.push(RefusedModel {
                     path,
-                    reason: format!("a second model is named `{}`", manifest.name),
-                });
-            }
-            registry.models.insert(
-                manifest.name.clone(),
-                Arc::new(LoadedModel {
-                    manifest,
-                    manifest_text,
-                    model,
+                    reason: err.to_string(),
                 }),
-            );
+            }
         }
-        Ok(registry)
+        registry
+    }
+
+    /// One manifest and its model, checked.
+    fn load_one(
+        &self,
+        dir: &Path,
+        path: &Path,
+        device: tch::Device,
+    ) -> Result<LoadedModel, LearnedError> {
+        let (manifest, manifest_text) = Manifest::read(path)?;
+        if self.models.contains_key(&manifest.name) {
+            return Err(LearnedError::Load {
+                path: path.to_owned(),
+                reason: format!("a second model is named `{}`", manifest.name),
+            });
+        }
+        let file = path.parent().unwrap_or(dir).join(&manifest.file);
+        let model = TorchModel::load(&manifest.name, &file, device)?;
+        let probe = vec![0.0_f32; manifest.input_dim];
+        let (output, cols) = model.forward("probe", &probe, 1, manifest.input_dim)?;
+        let refuse = |reason: String| LearnedError::Load {
+            path: file.clone(),
+            reason,
+        };
+        if cols != manifest.output_dim {
+            return Err(refuse(format!(
+                "answers {cols} values a row, its manifest says output_dim {}",
+                manifest.output_dim
+            )));
+        }
+        if output.iter().any(|v| !v.is_finite()) {
+            return Err(refuse(format!(
+                "answers non-finite values on a row of zeros: {output:?}"
+            )));
+        }
+        Ok(LoadedModel {
+            manifest,
+            manifest_text,
+            model,
+        })
+    }
+
+    /// The models found and not loaded, with why.
+    pub fn refused(&self) -> &[RefusedModel] {
+        &self.refused
     }
 
     /// The model of this name.

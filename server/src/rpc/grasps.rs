@@ -66,6 +66,7 @@ fn parse(request: pb::PlanGraspsRequest) -> Result<PlanRequest, Status> {
             nms_angle: given(grasp.nms_angle),
             max_grasps: given(request.max_grasps),
             ranking: ranking(request.ranking)?,
+            features: request.return_features,
         },
         motion: motion(request.motion, request.reachability.as_ref()),
         reach: request
@@ -74,6 +75,7 @@ fn parse(request: pb::PlanGraspsRequest) -> Result<PlanRequest, Status> {
             .map(reach)
             .transpose()?,
         seed: request.seed,
+        grasp_model: given(request.grasp_model),
         frame: frame(request.input)?,
     })
 }
@@ -252,6 +254,8 @@ fn response(out: &PlanOut) -> pb::PlanGraspsResponse {
         .into(),
         gripper_name: out.gripper.name.clone(),
         gripper: Some(gripper_geometry(&out.gripper)),
+        feature_spec: out.feature_spec.unwrap_or_default().to_owned(),
+        grasp_model: out.grasp_model.clone().unwrap_or_default(),
     }
 }
 
@@ -298,6 +302,7 @@ fn grasp(
         approach_distance: motion.pregrasp_distance,
         opening: f64::from(g.opening),
         lift_tcp_in_world: Some(pose(&g.motion.world_from_lift)),
+        features: g.grasp.features.clone().unwrap_or_default(),
         lift_distance: motion.lift_distance,
     }
 }

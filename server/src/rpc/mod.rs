@@ -145,9 +145,21 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
                     action_high: manifest.action_high.clone(),
                     device: learned::device_name(loaded.model.device()).to_owned(),
                     manifest: loaded.manifest_text.clone(),
+                    feature_spec: manifest.feature_spec.clone(),
+                    is_default: manifest.kind == ModelKind::GraspQuality
+                        && self.pipeline.scorers().default_name() == Some(&manifest.name),
                 }
             })
             .collect();
-        Ok(Response::new(pb::ListModelsResponse { models }))
+        let refused = self
+            .models
+            .refused()
+            .iter()
+            .map(|r| pb::RefusedModel {
+                path: r.path.display().to_string(),
+                reason: r.reason.clone(),
+            })
+            .collect();
+        Ok(Response::new(pb::ListModelsResponse { models, refused }))
     }
 }

@@ -74,6 +74,7 @@ impl From<PlanningError> for ApiError {
             }
             PlanningError::Robot(_) => Self(Status::not_found(err.to_string())),
             PlanningError::NoModel => Self(Status::failed_precondition(err.to_string())),
+            PlanningError::UnknownModel { .. } => Self(Status::not_found(err.to_string())),
             err => internal(&err),
         }
     }
@@ -211,6 +212,12 @@ mod tests {
         let s = status(RegistryError::BadName("a b".into()));
         assert_eq!(s.code(), Code::InvalidArgument);
         assert!(s.message().starts_with("name: "));
+        let s = status(PlanningError::UnknownModel {
+            name: "x".into(),
+            loaded: vec!["grasp_quality".into()],
+        });
+        assert_eq!(s.code(), Code::NotFound);
+        assert!(s.message().starts_with("grasp_model: ") && s.message().contains("grasp_quality"));
     }
 
     #[test]

@@ -1,10 +1,10 @@
-"""``python -m graspd.train grasp-data ...`` (see :mod:`graspd.train.grasp_data`)."""
+"""``python -m graspd.train grasp-data|features|grasp-model ...`` (see :mod:`graspd.train.cli`)."""
 
 from __future__ import annotations
 
 import sys
 
-from graspd.train.grasp_data import main
+from graspd.train.cli import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -74,6 +74,7 @@ __all__ = [
     "generate_scene",
     "load_shard",
     "main",
+    "plan_seed",
     "save_shard",
     "shard_path",
     "summarise_folder",
@@ -225,6 +226,11 @@ def _seed(*parts: int) -> int:
 
 # Streams of a scene's seeds: _seed(config.seed, scene, stream).
 _LAYOUT, _SCENE, _CAMERA, _NOISE, _SPECKLE, _PLAN = range(6)
+
+
+def plan_seed(config: GraspDataConfig, index: int) -> int:
+    """The PlanGrasps seed of scene ``index`` (both of its calls use it)."""
+    return _seed(config.seed, index, _PLAN)
 
 
 def scene_plan(config: GraspDataConfig, index: int) -> tuple[str, int, int]:
@@ -439,7 +445,7 @@ def generate_scene(client: Any, config: GraspDataConfig, index: int,
                 plan = client.plan_grasps(
                     depth=depth_mm, intrinsics=(k.fx, k.fy, k.cx, k.cy),
                     world_from_camera=world_from_camera, workspace=WORKSPACE, ranking=ranking,
-                    max_grasps=top, seed=_seed(config.seed, index, _PLAN),
+                    max_grasps=top, seed=plan_seed(config, index),
                     num_samples=config.num_samples)
             except GraspdError:
                     continue  # no grasps from this call: nothing to label
@@ -695,11 +701,8 @@ def _ranges(indices: Sequence[int]) -> str:
 # -- command line -------------------------------------------------------------------------------
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m graspd.train",
-        description="Training data for a grasp-quality model (labels from physics).")
-    sub = parser.add_subparsers(dest="command", required=True)
+def add_parser(sub: Any) -> None:
+    """The ``grasp-data`` subcommand of ``python -m graspd.train``."""
     g = sub.add_parser("grasp-data", help="label PlanGrasps candidates by executing them")
     g.add_argument("--out", type=Path, required=True, help="folder of shards and manifest.json")
     g.add_argument("--scenes", type=int, default=100, help="scenes 0..N-1 (default 100)")
@@ -717,7 +720,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     g.add_argument("--address", help="a running server (default: start one)")
     g.add_argument("--server-per-worker", action="store_true",
                    help="each worker starts a server of its own")
-    args = parser.parse_args(argv)
+
+
+def run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    """Run the ``grasp-data`` subcommand."""
     try:
         config = GraspDataConfig(
             seed=args.seed, top_k=args.top_k, random_k=args.random_k,
@@ -730,3 +736,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(json.dumps({"labels": stats.labels, "labels_per_s": round(stats.labels_per_s, 3),
                       "manifest": str(args.out / MANIFEST)}))
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m graspd.train`` (every subcommand: :mod:`graspd.train.cli`)."""
+    from graspd.train.cli import main as cli_main
+
+    return cli_main(argv)

@@ -160,7 +160,7 @@ class Reachability(_message.Message):
     def __init__(self, robot: _Optional[str] = ..., world_from_base: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., pregrasp_distance: _Optional[float] = ..., lift_distance: _Optional[float] = ..., waypoints_per_segment: _Optional[int] = ...) -> None: ...
 
 class PlanGraspsRequest(_message.Message):
-    __slots__ = ("point_cloud", "depth_image", "world_from_camera", "workspace_in_world", "object_id", "mask", "box_in_world", "gripper_name", "gripper_geometry", "perception", "grasp", "reachability", "ranking", "grasp_model", "max_grasps", "seed", "motion")
+    __slots__ = ("point_cloud", "depth_image", "world_from_camera", "workspace_in_world", "object_id", "mask", "box_in_world", "gripper_name", "gripper_geometry", "perception", "grasp", "reachability", "ranking", "grasp_model", "max_grasps", "seed", "motion", "return_features")
     POINT_CLOUD_FIELD_NUMBER: _ClassVar[int]
     DEPTH_IMAGE_FIELD_NUMBER: _ClassVar[int]
     WORLD_FROM_CAMERA_FIELD_NUMBER: _ClassVar[int]
@@ -178,6 +178,7 @@ class PlanGraspsRequest(_message.Message):
     MAX_GRASPS_FIELD_NUMBER: _ClassVar[int]
     SEED_FIELD_NUMBER: _ClassVar[int]
     MOTION_FIELD_NUMBER: _ClassVar[int]
+    RETURN_FEATURES_FIELD_NUMBER: _ClassVar[int]
     point_cloud: PointCloud
     depth_image: DepthImage
     world_from_camera: _geometry_pb2.Pose
@@ -195,7 +196,8 @@ class PlanGraspsRequest(_message.Message):
     max_grasps: int
     seed: int
     motion: GraspMotion
-    def __init__(self, point_cloud: _Optional[_Union[PointCloud, _Mapping]] = ..., depth_image: _Optional[_Union[DepthImage, _Mapping]] = ..., world_from_camera: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., workspace_in_world: _Optional[_Union[_geometry_pb2.Box3, _Mapping]] = ..., object_id: _Optional[int] = ..., mask: _Optional[_Union[ImageMask, _Mapping]] = ..., box_in_world: _Optional[_Union[_geometry_pb2.Box3, _Mapping]] = ..., gripper_name: _Optional[str] = ..., gripper_geometry: _Optional[_Union[GripperGeometry, _Mapping]] = ..., perception: _Optional[_Union[PerceptionParams, _Mapping]] = ..., grasp: _Optional[_Union[GraspParams, _Mapping]] = ..., reachability: _Optional[_Union[Reachability, _Mapping]] = ..., ranking: _Optional[_Union[Ranking, str]] = ..., grasp_model: _Optional[str] = ..., max_grasps: _Optional[int] = ..., seed: _Optional[int] = ..., motion: _Optional[_Union[GraspMotion, _Mapping]] = ...) -> None: ...
+    return_features: bool
+    def __init__(self, point_cloud: _Optional[_Union[PointCloud, _Mapping]] = ..., depth_image: _Optional[_Union[DepthImage, _Mapping]] = ..., world_from_camera: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., workspace_in_world: _Optional[_Union[_geometry_pb2.Box3, _Mapping]] = ..., object_id: _Optional[int] = ..., mask: _Optional[_Union[ImageMask, _Mapping]] = ..., box_in_world: _Optional[_Union[_geometry_pb2.Box3, _Mapping]] = ..., gripper_name: _Optional[str] = ..., gripper_geometry: _Optional[_Union[GripperGeometry, _Mapping]] = ..., perception: _Optional[_Union[PerceptionParams, _Mapping]] = ..., grasp: _Optional[_Union[GraspParams, _Mapping]] = ..., reachability: _Optional[_Union[Reachability, _Mapping]] = ..., ranking: _Optional[_Union[Ranking, str]] = ..., grasp_model: _Optional[str] = ..., max_grasps: _Optional[int] = ..., seed: _Optional[int] = ..., motion: _Optional[_Union[GraspMotion, _Mapping]] = ..., return_features: _Optional[bool] = ...) -> None: ...
 
 class GraspScores(_message.Message):
     __slots__ = ("rank", "analytic", "learned", "epsilon", "gws_volume", "min_force_closure_friction")
@@ -222,7 +224,7 @@ class JointPath(_message.Message):
     def __init__(self, waypoints: _Optional[_Iterable[_Union[_kinematics_pb2.JointPositions, _Mapping]]] = ..., grasp_index: _Optional[int] = ...) -> None: ...
 
 class Grasp(_message.Message):
-    __slots__ = ("pose_in_camera", "pose_in_world", "pose_in_base", "width", "depth", "contact_a_in_camera", "contact_b_in_camera", "tcp_in_world", "flange_in_world", "scores", "object_id", "joints", "path", "pregrasp_tcp_in_world", "approach_distance", "opening", "lift_tcp_in_world", "lift_distance")
+    __slots__ = ("pose_in_camera", "pose_in_world", "pose_in_base", "width", "depth", "contact_a_in_camera", "contact_b_in_camera", "tcp_in_world", "flange_in_world", "scores", "object_id", "joints", "path", "pregrasp_tcp_in_world", "approach_distance", "opening", "lift_tcp_in_world", "lift_distance", "features")
     POSE_IN_CAMERA_FIELD_NUMBER: _ClassVar[int]
     POSE_IN_WORLD_FIELD_NUMBER: _ClassVar[int]
     POSE_IN_BASE_FIELD_NUMBER: _ClassVar[int]
@@ -241,6 +243,7 @@ class Grasp(_message.Message):
     OPENING_FIELD_NUMBER: _ClassVar[int]
     LIFT_TCP_IN_WORLD_FIELD_NUMBER: _ClassVar[int]
     LIFT_DISTANCE_FIELD_NUMBER: _ClassVar[int]
+    FEATURES_FIELD_NUMBER: _ClassVar[int]
     pose_in_camera: _geometry_pb2.Pose
     pose_in_world: _geometry_pb2.Pose
     pose_in_base: _geometry_pb2.Pose
@@ -259,7 +262,8 @@ class Grasp(_message.Message):
     opening: float
     lift_tcp_in_world: _geometry_pb2.Pose
     lift_distance: float
-    def __init__(self, pose_in_camera: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., pose_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., pose_in_base: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., width: _Optional[float] = ..., depth: _Optional[float] = ..., contact_a_in_camera: _Optional[_Union[_geometry_pb2.Vector3, _Mapping]] = ..., contact_b_in_camera: _Optional[_Union[_geometry_pb2.Vector3, _Mapping]] = ..., tcp_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., flange_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., scores: _Optional[_Union[GraspScores, _Mapping]] = ..., object_id: _Optional[int] = ..., joints: _Optional[_Union[_kinematics_pb2.JointPositions, _Mapping]] = ..., path: _Optional[_Union[JointPath, _Mapping]] = ..., pregrasp_tcp_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., approach_distance: _Optional[float] = ..., opening: _Optional[float] = ..., lift_tcp_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., lift_distance: _Optional[float] = ...) -> None: ...
+    features: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, pose_in_camera: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., pose_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., pose_in_base: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., width: _Optional[float] = ..., depth: _Optional[float] = ..., contact_a_in_camera: _Optional[_Union[_geometry_pb2.Vector3, _Mapping]] = ..., contact_b_in_camera: _Optional[_Union[_geometry_pb2.Vector3, _Mapping]] = ..., tcp_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., flange_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., scores: _Optional[_Union[GraspScores, _Mapping]] = ..., object_id: _Optional[int] = ..., joints: _Optional[_Union[_kinematics_pb2.JointPositions, _Mapping]] = ..., path: _Optional[_Union[JointPath, _Mapping]] = ..., pregrasp_tcp_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., approach_distance: _Optional[float] = ..., opening: _Optional[float] = ..., lift_tcp_in_world: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., lift_distance: _Optional[float] = ..., features: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class StageTiming(_message.Message):
     __slots__ = ("stage", "duration_ms")
@@ -310,7 +314,7 @@ class PlanCounts(_message.Message):
     def __init__(self, input_points: _Optional[int] = ..., invalid_points: _Optional[int] = ..., workspace_points: _Optional[int] = ..., voxel_points: _Optional[int] = ..., outlier_points: _Optional[int] = ..., table_points: _Optional[int] = ..., objects: _Optional[int] = ..., sampled: _Optional[int] = ..., collided: _Optional[int] = ..., empty: _Optional[int] = ..., out_of_range: _Optional[int] = ..., approach_rejected: _Optional[int] = ..., unreachable: _Optional[int] = ..., suppressed: _Optional[int] = ..., kept: _Optional[int] = ..., workspace_rejected: _Optional[int] = ..., candidates: _Optional[int] = ..., unseen: _Optional[int] = ...) -> None: ...
 
 class PlanGraspsResponse(_message.Message):
-    __slots__ = ("grasps", "timings", "counts", "plane_a", "plane_b", "plane_c", "plane_d", "ranking", "gripper_name", "gripper")
+    __slots__ = ("grasps", "timings", "counts", "plane_a", "plane_b", "plane_c", "plane_d", "ranking", "gripper_name", "gripper", "feature_spec", "grasp_model")
     GRASPS_FIELD_NUMBER: _ClassVar[int]
     TIMINGS_FIELD_NUMBER: _ClassVar[int]
     COUNTS_FIELD_NUMBER: _ClassVar[int]
@@ -321,6 +325,8 @@ class PlanGraspsResponse(_message.Message):
     RANKING_FIELD_NUMBER: _ClassVar[int]
     GRIPPER_NAME_FIELD_NUMBER: _ClassVar[int]
     GRIPPER_FIELD_NUMBER: _ClassVar[int]
+    FEATURE_SPEC_FIELD_NUMBER: _ClassVar[int]
+    GRASP_MODEL_FIELD_NUMBER: _ClassVar[int]
     grasps: _containers.RepeatedCompositeFieldContainer[Grasp]
     timings: _containers.RepeatedCompositeFieldContainer[StageTiming]
     counts: PlanCounts
@@ -331,4 +337,6 @@ class PlanGraspsResponse(_message.Message):
     ranking: Ranking
     gripper_name: str
     gripper: GripperGeometry
-    def __init__(self, grasps: _Optional[_Iterable[_Union[Grasp, _Mapping]]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ..., counts: _Optional[_Union[PlanCounts, _Mapping]] = ..., plane_a: _Optional[float] = ..., plane_b: _Optional[float] = ..., plane_c: _Optional[float] = ..., plane_d: _Optional[float] = ..., ranking: _Optional[_Union[Ranking, str]] = ..., gripper_name: _Optional[str] = ..., gripper: _Optional[_Union[GripperGeometry, _Mapping]] = ...) -> None: ...
+    feature_spec: str
+    grasp_model: str
+    def __init__(self, grasps: _Optional[_Iterable[_Union[Grasp, _Mapping]]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ..., counts: _Optional[_Union[PlanCounts, _Mapping]] = ..., plane_a: _Optional[float] = ..., plane_b: _Optional[float] = ..., plane_c: _Optional[float] = ..., plane_d: _Optional[float] = ..., ranking: _Optional[_Union[Ranking, str]] = ..., gripper_name: _Optional[str] = ..., gripper: _Optional[_Union[GripperGeometry, _Mapping]] = ..., feature_spec: _Optional[str] = ..., grasp_model: _Optional[str] = ...) -> None: ...

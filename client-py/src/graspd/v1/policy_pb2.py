@@ -24,15 +24,15 @@ _sym_db = _symbol_database.Default()
 
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x16graspd/v1/policy.proto\x12\tgraspd.v1\"L\n\x11StepPolicyRequest\x12\r\n\x05model\x18\x01 \x01(\t\x12\x14\n\x0cobservations\x18\x02 \x03(\x02\x12\x12\n\nbatch_size\x18\x03 \x01(\r\"c\n\x12StepPolicyResponse\x12\x0f\n\x07\x61\x63tions\x18\x01 \x03(\x02\x12\x12\n\nbatch_size\x18\x02 \x01(\r\x12\x12\n\naction_dim\x18\x03 \x01(\r\x12\x14\n\x0cinference_us\x18\x04 \x01(\r\"K\n\x13PolicyStreamRequest\x12\r\n\x05model\x18\x01 \x01(\t\x12\x10\n\x08sequence\x18\x02 \x01(\x04\x12\x13\n\x0bobservation\x18\x03 \x03(\x02\"N\n\x14PolicyStreamResponse\x12\x10\n\x08sequence\x18\x01 \x01(\x04\x12\x0e\n\x06\x61\x63tion\x18\x02 \x03(\x02\x12\x14\n\x0cinference_us\x18\x03 \x01(\r\"\xaf\x01\n\tModelInfo\x12\x0c\n\x04name\x18\x01 \x01(\t\x12\"\n\x04kind\x18\x02 \x01(\x0e\x32\x14.graspd.v1.ModelKind\x12\x11\n\tinput_dim\x18\x03 \x01(\r\x12\x12\n\noutput_dim\x18\x04 \x01(\r\x12\x12\n\naction_low\x18\x05 \x03(\x02\x12\x13\n\x0b\x61\x63tion_high\x18\x06 \x03(\x02\x12\x0e\n\x06\x64\x65vice\x18\x07 \x01(\t\x12\x10\n\x08manifest\x18\x08 \x01(\t\"\x13\n\x11ListModelsRequest\":\n\x12ListModelsResponse\x12$\n\x06models\x18\x01 \x03(\x0b\x32\x14.graspd.v1.ModelInfo*\\\n\tModelKind\x12\x1a\n\x16MODEL_KIND_UNSPECIFIED\x10\x00\x12\x1c\n\x18MODEL_KIND_GRASP_QUALITY\x10\x01\x12\x15\n\x11MODEL_KIND_POLICY\x10\x02\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x16graspd/v1/policy.proto\x12\tgraspd.v1\"L\n\x11StepPolicyRequest\x12\r\n\x05model\x18\x01 \x01(\t\x12\x14\n\x0cobservations\x18\x02 \x03(\x02\x12\x12\n\nbatch_size\x18\x03 \x01(\r\"c\n\x12StepPolicyResponse\x12\x0f\n\x07\x61\x63tions\x18\x01 \x03(\x02\x12\x12\n\nbatch_size\x18\x02 \x01(\r\x12\x12\n\naction_dim\x18\x03 \x01(\r\x12\x14\n\x0cinference_us\x18\x04 \x01(\r\"K\n\x13PolicyStreamRequest\x12\r\n\x05model\x18\x01 \x01(\t\x12\x10\n\x08sequence\x18\x02 \x01(\x04\x12\x13\n\x0bobservation\x18\x03 \x03(\x02\"N\n\x14PolicyStreamResponse\x12\x10\n\x08sequence\x18\x01 \x01(\x04\x12\x0e\n\x06\x61\x63tion\x18\x02 \x03(\x02\x12\x14\n\x0cinference_us\x18\x03 \x01(\r\"\xd9\x01\n\tModelInfo\x12\x0c\n\x04name\x18\x01 \x01(\t\x12\"\n\x04kind\x18\x02 \x01(\x0e\x32\x14.graspd.v1.ModelKind\x12\x11\n\tinput_dim\x18\x03 \x01(\r\x12\x12\n\noutput_dim\x18\x04 \x01(\r\x12\x12\n\naction_low\x18\x05 \x03(\x02\x12\x13\n\x0b\x61\x63tion_high\x18\x06 \x03(\x02\x12\x0e\n\x06\x64\x65vice\x18\x07 \x01(\t\x12\x10\n\x08manifest\x18\x08 \x01(\t\x12\x14\n\x0c\x66\x65\x61ture_spec\x18\t \x01(\t\x12\x12\n\nis_default\x18\n \x01(\x08\",\n\x0cRefusedModel\x12\x0c\n\x04path\x18\x01 \x01(\t\x12\x0e\n\x06reason\x18\x02 \x01(\t\"\x13\n\x11ListModelsRequest\"d\n\x12ListModelsResponse\x12$\n\x06models\x18\x01 \x03(\x0b\x32\x14.graspd.v1.ModelInfo\x12(\n\x07refused\x18\x02 \x03(\x0b\x32\x17.graspd.v1.RefusedModel*\\\n\tModelKind\x12\x1a\n\x16MODEL_KIND_UNSPECIFIED\x10\x00\x12\x1c\n\x18MODEL_KIND_GRASP_QUALITY\x10\x01\x12\x15\n\x11MODEL_KIND_POLICY\x10\x02\x62\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'graspd.v1.policy_pb2', _globals)
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
-  _globals['_MODELKIND']._serialized_start=632
-  _globals['_MODELKIND']._serialized_end=724
+  _globals['_MODELKIND']._serialized_start=762
+  _globals['_MODELKIND']._serialized_end=854
   _globals['_STEPPOLICYREQUEST']._serialized_start=37
   _globals['_STEPPOLICYREQUEST']._serialized_end=113
   _globals['_STEPPOLICYRESPONSE']._serialized_start=115
@@ -42,9 +42,11 @@ if not _descriptor._USE_C_DESCRIPTORS:
   _globals['_POLICYSTREAMRESPONSE']._serialized_start=293
   _globals['_POLICYSTREAMRESPONSE']._serialized_end=371
   _globals['_MODELINFO']._serialized_start=374
-  _globals['_MODELINFO']._serialized_end=549
-  _globals['_LISTMODELSREQUEST']._serialized_start=551
-  _globals['_LISTMODELSREQUEST']._serialized_end=570
-  _globals['_LISTMODELSRESPONSE']._serialized_start=572
-  _globals['_LISTMODELSRESPONSE']._serialized_end=630
+  _globals['_MODELINFO']._serialized_end=591
+  _globals['_REFUSEDMODEL']._serialized_start=593
+  _globals['_REFUSEDMODEL']._serialized_end=637
+  _globals['_LISTMODELSREQUEST']._serialized_start=639
+  _globals['_LISTMODELSREQUEST']._serialized_end=658
+  _globals['_LISTMODELSRESPONSE']._serialized_start=660
+  _globals['_LISTMODELSRESPONSE']._serialized_end=760
 # @@protoc_insertion_point(module_scope)

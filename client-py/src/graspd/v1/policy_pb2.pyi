@@ -59,7 +59,7 @@ class PolicyStreamResponse(_message.Message):
     def __init__(self, sequence: _Optional[int] = ..., action: _Optional[_Iterable[float]] = ..., inference_us: _Optional[int] = ...) -> None: ...
 
 class ModelInfo(_message.Message):
-    __slots__ = ("name", "kind", "input_dim", "output_dim", "action_low", "action_high", "device", "manifest")
+    __slots__ = ("name", "kind", "input_dim", "output_dim", "action_low", "action_high", "device", "manifest", "feature_spec", "is_default")
     NAME_FIELD_NUMBER: _ClassVar[int]
     KIND_FIELD_NUMBER: _ClassVar[int]
     INPUT_DIM_FIELD_NUMBER: _ClassVar[int]
@@ -68,6 +68,8 @@ class ModelInfo(_message.Message):
     ACTION_HIGH_FIELD_NUMBER: _ClassVar[int]
     DEVICE_FIELD_NUMBER: _ClassVar[int]
     MANIFEST_FIELD_NUMBER: _ClassVar[int]
+    FEATURE_SPEC_FIELD_NUMBER: _ClassVar[int]
+    IS_DEFAULT_FIELD_NUMBER: _ClassVar[int]
     name: str
     kind: ModelKind
     input_dim: int
@@ -76,14 +78,26 @@ class ModelInfo(_message.Message):
     action_high: _containers.RepeatedScalarFieldContainer[float]
     device: str
     manifest: str
-    def __init__(self, name: _Optional[str] = ..., kind: _Optional[_Union[ModelKind, str]] = ..., input_dim: _Optional[int] = ..., output_dim: _Optional[int] = ..., action_low: _Optional[_Iterable[float]] = ..., action_high: _Optional[_Iterable[float]] = ..., device: _Optional[str] = ..., manifest: _Optional[str] = ...) -> None: ...
+    feature_spec: str
+    is_default: bool
+    def __init__(self, name: _Optional[str] = ..., kind: _Optional[_Union[ModelKind, str]] = ..., input_dim: _Optional[int] = ..., output_dim: _Optional[int] = ..., action_low: _Optional[_Iterable[float]] = ..., action_high: _Optional[_Iterable[float]] = ..., device: _Optional[str] = ..., manifest: _Optional[str] = ..., feature_spec: _Optional[str] = ..., is_default: _Optional[bool] = ...) -> None: ...
+
+class RefusedModel(_message.Message):
+    __slots__ = ("path", "reason")
+    PATH_FIELD_NUMBER: _ClassVar[int]
+    REASON_FIELD_NUMBER: _ClassVar[int]
+    path: str
+    reason: str
+    def __init__(self, path: _Optional[str] = ..., reason: _Optional[str] = ...) -> None: ...
 
 class ListModelsRequest(_message.Message):
     __slots__ = ()
     def __init__(self) -> None: ...
 
 class ListModelsResponse(_message.Message):
-    __slots__ = ("models",)
+    __slots__ = ("models", "refused")
     MODELS_FIELD_NUMBER: _ClassVar[int]
+    REFUSED_FIELD_NUMBER: _ClassVar[int]
     models: _containers.RepeatedCompositeFieldContainer[ModelInfo]
-    def __init__(self, models: _Optional[_Iterable[_Union[ModelInfo, _Mapping]]] = ...) -> None: ...
+    refused: _containers.RepeatedCompositeFieldContainer[RefusedModel]
+    def __init__(self, models: _Optional[_Iterable[_Union[ModelInfo, _Mapping]]] = ..., refused: _Optional[_Iterable[_Union[RefusedModel, _Mapping]]] = ...) -> None: ...

@@ -8,7 +8,7 @@ use graspd_perception::CameraIntrinsics;
 use graspd_perception::synthetic::{Primitive, SyntheticScene, look_at};
 use graspd_pipeline::{
     Frame, GraspSettings, GripperChoice, MotionSettings, Observer, PerceptionSettings, Pipeline,
-    PlanRequest, RobotRegistry, Unobserved,
+    PlanRequest, RobotRegistry, Scorers, Unobserved,
 };
 use nalgebra::{Isometry3, Point3};
 
@@ -77,6 +77,7 @@ pub fn request(rendered: Rendered) -> PlanRequest {
         motion: MotionSettings::default(),
         reach: None,
         seed: 0,
+        grasp_model: None,
     }
 }
 
@@ -88,7 +89,7 @@ pub fn robots() -> Arc<RobotRegistry> {
 
 /// A pipeline with the built-in robots, no scorer, and `observer`.
 pub fn observed(observer: Arc<dyn Observer>) -> Pipeline {
-    Pipeline::new(robots(), None, observer)
+    Pipeline::new(robots(), Scorers::none(), observer)
 }
 
 /// A pipeline with the built-in robots, no scorer, unobserved.

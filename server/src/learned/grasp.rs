@@ -1,0 +1,131 @@
+//! Scoring grasp candidates with a loaded grasp-quality model: the planner's
+//! [`Scorer`](graspd_grasp::Scorer) over one batched forward pass of the candidates' features,
+//! with every score checked to be a probability before it ranks anything.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use graspd_grasp::{FEATURE_LEN, Scorer};
+use graspd_pipeline::Scorers;
+
+use super::model::LoadedModel;
+use super::{ModelKind, ModelRegistry};
+
+/// A grasp-quality model as the planner's scorer.
+#[derive(Debug, Clone)]
+pub struct GraspModel(pub Arc<LoadedModel>);
+
+impl Scorer for GraspModel {
+    fn score(&self, features: &[f32], rows: usize) -> Result<Vec<f32>, String> {
+        let name = &self.0.manifest.name;
+        let (scores, cols) = self
+            .0
+            .model
+            .forward("features", features, rows, FEATURE_LEN)
+            .map_err(|err| err.to_string())?;
+        if cols != 1 {
+            return Err(format!(
+                "model `{name}` returned {cols} values per candidate, expected 1"
+            ));
+        }
+        // A NaN or a value outside [0, 1] is a broken model, never a rank.
+        if let Some((i, bad)) = scores
+            .iter()
+            .enumerate()
+            .find(|(_, s)| !(0.0..=1.0).contains(*s))
+        {
+            return Err(format!(
+                "model `{name}` scored candidate {i} {bad}, not a probability in [0, 1]"
+            ));
+        }
+        Ok(scores)
+    }
+}
+
+impl ModelRegistry {
+    /// The grasp-quality models as the pipeline's scorers; `default` (if loaded) ranks requests
+    /// that name none, else the first by name.
+    #[must_use]
+    pub fn scorers(&self, default: Option<&str>) -> Scorers {
+        let by_name: BTreeMap<String, Arc<dyn Scorer>> = self
+            .iter()
+            .filter(|m| m.manifest.kind == ModelKind::GraspQuality)
+            .map(|m| {
+                let scorer: Arc<dyn Scorer> = Arc::new(GraspModel(Arc::clone(m)));
+                (m.manifest.name.clone(), scorer)
+            })
+            .collect();
+        Scorers::new(by_name, default)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::PathBuf;
+
+    use super::*;
+    use crate::learned::{Manifest, TorchModel};
+
+    /// `models/testdata/make_testdata.py`'s grasp models, in `target/testdata/grasp_models`.
+    fn dir() -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/testdata/grasp_models")
+    }
+
+    fn reason(registry: &ModelRegistry, file: &str) -> String {
+        registry
+            .refused()
+            .iter()
+            .find(|r| r.path.ends_with(file))
+            .map(|r| r.reason.clone())
+            .unwrap_or_else(|| panic!("{file} not refused: {:?}", registry.refused()))
+    }
+
+    #[test]
+    fn broken_models_are_refused_by_name_and_the_good_one_served() {
+        let registry = ModelRegistry::load_dir(&dir(), tch::Device::Cpu);
+        assert_eq!(registry.names(), ["width_logistic"]);
+        assert_eq!(registry.refused().len(), 5, "{:?}", registry.refused());
+        assert!(reason(&registry, "nan.toml").contains("non-finite"));
+        assert!(reason(&registry, "throws.toml").contains("always fails"));
+        assert!(reason(&registry, "corrupt.toml").contains("corrupt.pt"));
+        assert!(reason(&registry, "missing.toml").contains("missing.pt"));
+        let old = reason(&registry, "old_spec.toml");
+        assert!(
+            old.contains("feature_spec `graspd-grasp-features/0`") && old.contains("retrain"),
+            "{old}"
+        );
+        let scorers = registry.scorers(None);
+        assert_eq!(scorers.names(), ["width_logistic"]);
+        assert_eq!(scorers.default_name(), Some("width_logistic"));
+    }
+
+    #[test]
+    fn scores_are_the_models_probabilities_in_one_batch() {
+        let registry = ModelRegistry::load_dir(&dir(), tch::Device::Cpu);
+        let (_, scorer) = registry.scorers(None).pick(None).unwrap().unwrap();
+        let mut features = vec![0.0_f32; 3 * FEATURE_LEN];
+        for (row, width) in [0.0_f32, 0.5, 1.0].iter().enumerate() {
+            features[row * FEATURE_LEN + graspd_grasp::features::GRID_LEN] = *width;
+        }
+        let scores = scorer.score(&features, 3).unwrap();
+        for (score, width) in scores.iter().zip([0.0_f32, 0.5, 1.0]) {
+            let want = 1.0 / (1.0 + (-4.0 * (0.5 - width)).exp());
+            assert!((score - want).abs() < 1e-6, "{scores:?}");
+        }
+        let err = scorer.score(&features[1..], 3).unwrap_err();
+        assert!(err.starts_with("features: expected 7824 values"), "{err}");
+    }
+
+    #[test]
+    fn a_nan_score_is_an_error_not_a_rank() {
+        let (manifest, manifest_text) = Manifest::read(&dir().join("nan.toml")).unwrap();
+        let model = TorchModel::load("nan", &dir().join("nan.pt"), tch::Device::Cpu).unwrap();
+        let scorer = GraspModel(Arc::new(LoadedModel {
+            manifest,
+            manifest_text,
+            model,
+        }));
+        let err = scorer.score(&vec![1.0; FEATURE_LEN], 1).unwrap_err();
+        assert!(err.contains("not a probability"), "{err}");
+    }
+}
