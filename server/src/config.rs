@@ -53,6 +53,9 @@ pub struct Config {
     pub models_dir: PathBuf,
     /// Folder of built-in robot descriptions (`robots.toml` and the files it names).
     pub robots_dir: PathBuf,
+    /// Folder where registered robots are kept, shared by every server that mounts it and kept
+    /// across restarts; `None`: in this process's memory only.
+    pub robot_store: Option<PathBuf>,
     /// The grasp-quality model that ranks PlanGrasps calls naming none (empty: the first
     /// loaded, by name).
     pub grasp_model: String,
@@ -94,6 +97,7 @@ impl Default for Config {
             shutdown_grace_secs: 30.0,
             models_dir: PathBuf::from("models"),
             robots_dir: PathBuf::from("robots"),
+            robot_store: None,
             grasp_model: String::new(),
             device: DeviceChoice::Auto,
             torch_threads: 1,

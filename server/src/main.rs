@@ -61,6 +61,9 @@ struct ServeArgs {
     /// Folder of built-in robots.
     #[arg(long, env = "GRASPD_ROBOTS_DIR")]
     robots_dir: Option<PathBuf>,
+    /// Folder of registered robots shared by replicas and kept across restarts (`off`: memory).
+    #[arg(long, env = "GRASPD_ROBOT_STORE")]
+    robot_store: Option<String>,
     /// The grasp-quality model of requests that name none.
     #[arg(long, env = "GRASPD_GRASP_MODEL")]
     grasp_model: Option<String>,
@@ -107,6 +110,12 @@ impl ServeArgs {
         };
         if let Some(listen) = self.listen {
             config.listen = listen;
+        }
+        if let Some(store) = self.robot_store {
+            config.robot_store = match store.as_str() {
+                "off" | "" => None,
+                dir => Some(PathBuf::from(dir)),
+            };
         }
         if let Some(metrics) = self.metrics_listen {
             config.metrics_listen = match metrics.as_str() {

@@ -14,7 +14,7 @@ use tonic::transport::server::TcpIncoming;
 
 use crate::config::Config;
 use crate::cpu_latency::{self, CpuLatencyRequest};
-use graspd_pipeline::{Pipeline, RobotRegistry};
+use graspd_pipeline::{Pipeline, RobotRegistry, RobotStore};
 
 use crate::inspect::Inspector;
 use crate::learned::{self, ModelRegistry};
@@ -170,8 +170,12 @@ fn planner(config: &Config) -> anyhow::Result<(Planner, Arc<Inspector>)> {
         models_dir = %config.models_dir.display(),
         "models loaded"
     );
-    let robots = RobotRegistry::with_builtins(&config.robots_dir)
+    let mut robots = RobotRegistry::with_builtins(&config.robots_dir)
         .with_context(|| format!("robots_dir {}", config.robots_dir.display()))?;
+    if let Some(dir) = &config.robot_store {
+        robots = robots.with_store(RobotStore::open(dir).context("robot_store")?);
+        tracing::info!(robot_store = %dir.display(), "registered robots are kept in the store");
+    }
     tracing::info!(robots = ?robots.names(), robots_dir = %config.robots_dir.display(), "robots loaded");
     let inspector = Arc::new(Inspector::open(&config.rerun)?);
     let pipeline = Pipeline::new(Arc::new(robots), scorers, Arc::clone(&inspector) as _);

@@ -1,9 +1,13 @@
 """PlanGrasps latency (PROTOCOLS §3): full simulated D435 frames of clutter (noise and invalid
 pixels included) sent as a packed float32 cloud and as a uint16 depth image; 10 warm-up calls,
-then 100 measured; client-side p50/p99 and the server's per-stage p50. GPD runs on the same
-frame as the peer row when ``GPD_DETECT`` (and ``GPD_CONFIG``) name a build of it.
+then 100 measured; client-side p50/p99 and the server's per-stage p50, for the analytic ranking
+and, when the server has a grasp-quality model (``--models-dir``, default ``models/``), the
+learned one (its rows add the "features" and "learned" stages and how many candidates the model
+scored a call). GPD runs on the same frame as the peer row when ``GPD_DETECT`` (and
+``GPD_CONFIG``) name a build of it.
 
-``python -m graspd.bench_plan [--calls 100] [--warmup 10] [--seed 7]`` (``make bench-plan``).
+``python -m graspd.bench_plan [--calls 100] [--warmup 10] [--seed 7] [--rankings analytic,learned]``
+(``make bench-plan``).
 """
 
 from __future__ import annotations
@@ -39,19 +43,26 @@ def _percentile(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values), q))
 
 
+LEARNED_FRONT = 256
+"""Candidates the server's learned ranking scores at most (``graspd_grasp::LEARNED_FRONT``)."""
+
+
 def _measure(client: Client, kwargs: dict[str, Any], calls: int,
-             warmup: int) -> tuple[list[float], dict[str, float]]:
+             warmup: int) -> tuple[list[float], dict[str, float], int]:
     for _ in range(warmup):
         client.plan_grasps(**kwargs)
     latencies: list[float] = []
     stages: dict[str, list[float]] = {}
+    scored: list[int] = []
     for _ in range(calls):
         start = time.perf_counter()
         result = client.plan_grasps(**kwargs)
         latencies.append((time.perf_counter() - start) * 1e3)
         for stage, ms in result.timings_ms.items():
             stages.setdefault(stage, []).append(ms)
-    return latencies, {k: round(_percentile(v, 50), 3) for k, v in stages.items()}
+        scored.append(min(result.counts["candidates"], LEARNED_FRONT))
+    return (latencies, {k: round(_percentile(v, 50), 3) for k, v in stages.items()},
+            int(np.median(scored)) if scored else 0)
 
 
 def _gpd_row(points: npt.NDArray[np.float32], calls: int) -> dict[str, Any] | None:
@@ -98,7 +109,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--binary", type=Path, default=REPO_ROOT / "target" / "release" / "graspd")
     parser.add_argument("--low-latency", action="store_true",
                         help="serve with the CPU latency limit held at 0 µs (needs root)")
+    parser.add_argument("--rankings", default="analytic,learned",
+                        help="comma-separated rankings to measure (learned: when a grasp model "
+                             "is loaded)")
+    parser.add_argument("--models-dir", type=Path, default=None,
+                        help="the server's models folder (default: models/)")
     args = parser.parse_args(argv)
+    rankings = [r for r in args.rankings.split(",") if r]
 
     frame = simulate_frame(seed=args.seed, objects="700-999", clutter=5, rgb=False)
     points = frame.deproject()
@@ -109,26 +126,43 @@ def main(argv: list[str] | None = None) -> int:
     }
     rows: list[dict[str, Any]] = []
     server_args = ["--low-latency"] if args.low_latency else []
-    with (ServerProcess(binary=args.binary, args=server_args) as server,
+    skipped: list[str] = []
+    with (ServerProcess(binary=args.binary, args=server_args,
+                        models_dir=args.models_dir) as server,
           server.client(timeout=60) as client):
-        for name, form in forms.items():
-            kwargs = {**form, "world_from_camera": frame.world_from_camera,
-                      "workspace": WORKSPACE, "max_grasps": 10, "seed": args.seed}
-            latencies, stages = _measure(client, kwargs, args.calls, args.warmup)
-            count = int(points.shape[0]) if name == "cloud" else int(frame.depth_mm.size)
-            rows.append({"protocol": "plan", "planner": "graspd", "input": name, "points": count,
-                         "calls": args.calls, "p50_ms": round(_percentile(latencies, 50), 3),
-                         "p99_ms": round(_percentile(latencies, 99), 3), "stages": stages,
-                         "low_latency": args.low_latency})
+        grasp_models = [m.name for m in client.list_models() if m.kind == "grasp_quality"]
+        if "learned" in rankings and not grasp_models:
+            rankings.remove("learned")
+            skipped.append("learned (the server has no grasp-quality model)")
+        for ranking in rankings:
+            for name, form in forms.items():
+                kwargs = {**form, "world_from_camera": frame.world_from_camera,
+                          "workspace": WORKSPACE, "max_grasps": 10, "seed": args.seed,
+                          "ranking": ranking}
+                latencies, stages, scored = _measure(client, kwargs, args.calls, args.warmup)
+                count = int(points.shape[0]) if name == "cloud" else int(frame.depth_mm.size)
+                row: dict[str, Any] = {
+                    "protocol": "plan", "planner": "graspd", "ranking": ranking, "input": name,
+                    "points": count, "calls": args.calls,
+                    "p50_ms": round(_percentile(latencies, 50), 3),
+                    "p99_ms": round(_percentile(latencies, 99), 3), "stages": stages,
+                    "low_latency": args.low_latency}
+                if ranking == "learned":
+                    row["grasp_model"] = grasp_models[0]
+                    row["scored_candidates"] = scored
+                rows.append(row)
     gpd = _gpd_row(points, args.gpd_calls)
     if gpd:
         rows.append(gpd)
-    _out(f"{'planner':<8} {'input':<6} {'points':>8} {'calls':>6} {'p50 ms':>8} {'p99 ms':>8}")
+    _out(f"{'planner':<8} {'ranking':<9} {'input':<6} {'points':>8} {'calls':>6} {'p50 ms':>8} "
+         f"{'p99 ms':>8}")
     for row in rows:
-        _out(f"{row['planner']:<8} {row['input']:<6} {row['points']:>8} {row['calls']:>6} "
-             f"{row['p50_ms']:>8.2f} {row['p99_ms']:>8.2f}")
+        _out(f"{row['planner']:<8} {row.get('ranking', ''):<9} {row['input']:<6} "
+             f"{row['points']:>8} {row['calls']:>6} {row['p50_ms']:>8.2f} {row['p99_ms']:>8.2f}")
         if row["stages"]:
             _out("         " + "  ".join(f"{k} {v:.2f}" for k, v in row["stages"].items()))
+    for what in skipped:
+        _out(f"(skipped: {what})")
     if not gpd and args.gpd_calls:
         _out("(no GPD row: set GPD_DETECT and GPD_CONFIG to a GPD build to add the peer)")
     for row in rows:

@@ -104,8 +104,8 @@ pub struct Planning {
     pub grasps: Vec<PlannedGrasp>,
     /// What was sampled, refused, suppressed and kept (`unreachable` is 0).
     pub counts: GraspCounts,
-    /// Stage durations: "sample", "learned" (with a scorer), "quality" (which includes the
-    /// learned stage), "nms".
+    /// Stage durations: "sample", "features" and "learned" (with a scorer), "quality" (which
+    /// includes the learned ranking's stages), "nms".
     pub stages: Vec<(&'static str, Duration)>,
     /// Every candidate's grasp frame with its analytic pre-score, when the sampler was asked to
     /// keep what it refused (inspection).
@@ -303,8 +303,9 @@ struct Ranked {
 }
 
 /// Orders the candidates: by pre-score (analytic), by the scorer's scores on the pre-score's
-/// first `params.learned_front` followed by the rest in pre-score order (learned; its time,
-/// features included, is pushed as the "learned" stage), or shuffled by the seed (random).
+/// first `params.learned_front` followed by the rest in pre-score order (learned; the time of
+/// the features and of the model are pushed as the "features" and "learned" stages), or
+/// shuffled by the seed (random).
 /// Ties go to the lower index.
 fn rank(
     context: &FeatureContext<'_>,
@@ -333,6 +334,8 @@ fn rank(
                 let features = context.matrix(rows.iter().filter_map(|&i| {
                     Some((candidates.get(i)?, prescore.get(i).copied().unwrap_or(0.0)))
                 }));
+                stages.push(("features", start.elapsed()));
+                let start = Instant::now();
                 let scores = scorer.score(&features, front).map_err(PlanError::Scorer)?;
                 stages.push(("learned", start.elapsed()));
                 if scores.len() != front {

@@ -23,6 +23,7 @@ pub mod reach;
 pub mod robots;
 pub mod scorers;
 pub mod settings;
+pub mod store;
 
 pub use error::PlanningError;
 pub use frame::{Frame, TargetSpec};
@@ -36,3 +37,4 @@ pub use settings::{
     ApproachSetting, CustomGripper, GraspSettings, GripperChoice, MotionSettings,
     PerceptionSettings, RankingChoice, ReachSettings,
 };
+pub use store::{RobotSource, RobotStore, StoreError};

@@ -9,7 +9,7 @@ use std::time::Duration;
 use graspd_kinematics::{
     Chain, IkError, IkMode, IkOutcome, IkRequest, SolutionSet, Tolerance, UnreachableReason,
 };
-use graspd_pipeline::{Robot, RobotRegistry};
+use graspd_pipeline::{Robot, RobotRegistry, RobotSource};
 use nalgebra::Isometry3;
 use tonic::Status;
 
@@ -263,13 +263,20 @@ pub fn register_robot(
         }
     }
     let chain = Chain::from_urdf(&request.urdf, &request.base_link, &request.tip_link)?;
-    let chain = match optional_isometry("tip_from_tcp", request.tip_from_tcp.as_ref())? {
+    let tcp = optional_isometry("tip_from_tcp", request.tip_from_tcp.as_ref())?;
+    let chain = match tcp {
         Some(tcp) => chain
             .with_tip_from_tcp(tcp)
             .map_err(|err| invalid("tip_from_tcp", err))?,
         None => chain,
     };
-    let robot = registry.register(&request.name, chain, request.replace)?;
+    let source = RobotSource::new(
+        &request.urdf,
+        &request.base_link,
+        &request.tip_link,
+        tcp.as_ref(),
+    );
+    let robot = registry.register(&request.name, chain, &source, request.replace)?;
     tracing::info!(robot = %robot.name, dof = robot.chain.dof(), analytic = robot.chain.is_ur_like(), "robot registered");
     Ok(pb::RegisterRobotResponse {
         robot: Some(robot_info(&robot)),

@@ -85,6 +85,8 @@ impl From<RegistryError> for ApiError {
         Self(match err {
             RegistryError::Exists(_) => Status::already_exists(format!("name: {err}")),
             RegistryError::Builtin(_) => Status::failed_precondition(format!("name: {err}")),
+            // The shared store failing is the server's trouble, and may pass.
+            RegistryError::Store(_) => Status::unavailable(err.to_string()),
             err => invalid("name", err),
         })
     }
