@@ -104,6 +104,16 @@ def test_summary_rows_are_well_formed() -> None:
     assert rows["random"]["vs_random"] == 0.0
     assert a["failures"] == {"dropped": 1}
     assert a["success_with_retries"] == 0.75
+    assert "vs_analytic" not in a
+    # A learned row is paired against the analytic ranking too, on the same scenes.
+    records["learned"] = [scene(0, "learned", [True, True]), scene(1, "learned", [True])]
+    rows = {r.row["ranking"]: r.row for r in summarise(records, config)}
+    learned = rows["learned"]
+    assert learned["vs_random"] == pytest.approx(1.0 - 0.25)
+    assert learned["vs_analytic"] == pytest.approx(1.0 - 0.75)
+    lo, hi = learned["vs_analytic_ci95"]
+    assert lo <= learned["vs_analytic"] <= hi
+    assert "vs analytic +25.0" in summarise(records, config)[2].human()
 
 
 def _play(stream: list[str], objects: int, **rule: int) -> tuple[list[str], str]:

@@ -57,6 +57,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="sigma of the depth-scale factor with --noise (default 0.03)")
     g.add_argument("--server-binary", type=Path, default=None,
                    help="start this graspd binary (default: the repository's build)")
+    g.add_argument("--models-dir", type=Path, default=None,
+                   help="the started server's models folder (default: models/); the learned "
+                        "ranking needs a grasp-quality model there")
     g.add_argument("--address", default=None,
                    help="use a running server at HOST:PORT instead of starting one")
     g.add_argument("--json-out", type=Path, default=None,
@@ -86,6 +89,9 @@ def _grasps(args: argparse.Namespace) -> int:
         rankings: tuple[str, ...] = RANKINGS
     elif args.ranking == "random":
         rankings = ("random",)
+    elif args.ranking == "learned":
+        # The learned ranking is paired against both rankings it must beat, on the same scenes.
+        rankings = ("analytic", "learned", "random")
     else:
         rankings = (args.ranking, "random")  # the baseline runs alongside, on the same scenes
     config = EvalConfig(objects=args.objects, clutter=args.clutter, attempts=args.trials,
@@ -98,7 +104,8 @@ def _grasps(args: argparse.Namespace) -> int:
         with Client(args.address) as client:
             records = evaluate(client, config, progress=progress)
     else:
-        with ServerProcess(binary=args.server_binary) as server, server.client() as client:
+        with (ServerProcess(binary=args.server_binary, models_dir=args.models_dir) as server,
+              server.client() as client):
             records = evaluate(client, config, progress=progress)
     rows = summarise(records, config)
     title = (f"grasp success, clutter {config.clutter}, objects {config.objects}, seed "

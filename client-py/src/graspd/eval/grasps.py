@@ -341,6 +341,10 @@ class RankingSummary:
         lo, hi = r["ci95"]
         line = (f"{r['ranking']:<9} {r['trials']:>5} {100 * r['success']:6.1f} "
                 f"[{100 * lo:4.1f}, {100 * hi:4.1f}] {retry:>8} {100 * r['cleared']:6.1f}  {vs}")
+        if r.get("vs_analytic") is not None:
+            alo, ahi = r["vs_analytic_ci95"]
+            line += (f"  (vs analytic {100 * r['vs_analytic']:+.1f} "
+                     f"[{100 * alo:+.1f}, {100 * ahi:+.1f}])")
         if r.get("gsr") is None:
             return line
         glo, ghi = r["gsr_ci95"]
@@ -409,22 +413,46 @@ def summarise(records: dict[str, list[SceneRecord]], config: EvalConfig,
         if config.field_rule:
             row.update(_field_row(scenes, base, config))
         if base is not None:
-            if not config.field_rule and config.attempts_per_scene == 1:
-                # One attempt per scene: every attempt has its twin; Newcombe's paired interval.
-                pairs = [(s.attempts[0].success, b.attempts[0].success)
-                         for s, b in zip(scenes, base, strict=True) if s.attempts and b.attempts]
-                diff, ci = newcombe_paired([p[0] for p in pairs], [p[1] for p in pairs])
-                row["vs_random_method"] = "newcombe paired (per scene-attempt)"
-            else:
-                diff, ci = paired_bootstrap(
-                    [s.successes for s in scenes], [len(s.attempts) for s in scenes],
-                    [b.successes for b in base], [len(b.attempts) for b in base],
-                    seed=config.seed)
-                row["vs_random_method"] = "bootstrap over paired scenes (4000)"
-            row["vs_random"] = round(diff, 4)
-            row["vs_random_ci95"] = [round(v, 4) for v in ci]
+            row.update(_versus(scenes, base, config, "random"))
+        # The learned ranking is also paired against the analytic one it re-ranks.
+        analytic = records.get("analytic")
+        if ranking == "learned" and analytic is not None:
+            row.update(_versus(scenes, analytic, config, "analytic"))
+            if config.field_rule:
+                row.update(_field_versus(scenes, analytic, config, "analytic"))
         out.append(RankingSummary(row))
     return out
+
+
+def _versus(scenes: Sequence[SceneRecord], base: Sequence[SceneRecord], config: EvalConfig,
+            name: str) -> dict[str, Any]:
+    """Success per attempt against ``base`` on the same scenes: ``vs_<name>`` and its interval."""
+    if not config.field_rule and config.attempts_per_scene == 1:
+        # One attempt per scene: every attempt has its twin; Newcombe's paired interval.
+        pairs = [(s.attempts[0].success, b.attempts[0].success)
+                 for s, b in zip(scenes, base, strict=True) if s.attempts and b.attempts]
+        diff, ci = newcombe_paired([p[0] for p in pairs], [p[1] for p in pairs])
+        method = "newcombe paired (per scene-attempt)"
+    else:
+        diff, ci = paired_bootstrap(
+            [s.successes for s in scenes], [len(s.attempts) for s in scenes],
+            [b.successes for b in base], [len(b.attempts) for b in base], seed=config.seed)
+        method = "bootstrap over paired scenes (4000)"
+    return {f"vs_{name}": round(diff, 4), f"vs_{name}_ci95": [round(v, 4) for v in ci],
+            f"vs_{name}_method": method}
+
+
+def _field_versus(scenes: Sequence[SceneRecord], base: Sequence[SceneRecord],
+                  config: EvalConfig, name: str) -> dict[str, Any]:
+    """GSR and DR against ``base`` over the same rounds (percentile bootstrap over rounds)."""
+    gsr, gsr_ci = paired_bootstrap(
+        [s.successes for s in scenes], [s.executed for s in scenes],
+        [b.successes for b in base], [b.executed for b in base], seed=config.seed)
+    dr, dr_ci = paired_bootstrap(
+        [s.cleared for s in scenes], [s.objects for s in scenes],
+        [b.cleared for b in base], [b.objects for b in base], seed=config.seed)
+    return {f"gsr_vs_{name}": round(gsr, 4), f"gsr_vs_{name}_ci95": [round(v, 4) for v in gsr_ci],
+            f"dr_vs_{name}": round(dr, 4), f"dr_vs_{name}_ci95": [round(v, 4) for v in dr_ci]}
 
 
 def _field_row(scenes: Sequence[SceneRecord], base: Sequence[SceneRecord] | None,
@@ -451,16 +479,7 @@ def _field_row(scenes: Sequence[SceneRecord], base: Sequence[SceneRecord] | None
         "dr_vs_random_ci95": None,
     }
     if base is not None:
-        gsr, gsr_ci = paired_bootstrap(
-            [s.successes for s in scenes], [s.executed for s in scenes],
-            [b.successes for b in base], [b.executed for b in base], seed=config.seed)
-        dr, dr_ci = paired_bootstrap(
-            [s.cleared for s in scenes], [s.objects for s in scenes],
-            [b.cleared for b in base], [b.objects for b in base], seed=config.seed)
-        row["gsr_vs_random"] = round(gsr, 4)
-        row["gsr_vs_random_ci95"] = [round(v, 4) for v in gsr_ci]
-        row["dr_vs_random"] = round(dr, 4)
-        row["dr_vs_random_ci95"] = [round(v, 4) for v in dr_ci]
+        row.update(_field_versus(scenes, base, config, "random"))
     return row
 
 
