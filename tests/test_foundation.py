@@ -55,11 +55,20 @@ def test_reflection_lists_the_service_and_its_methods(client: Client) -> None:
         assert method in methods
 
 
-def test_a_40_mib_request_is_accepted(client: Client) -> None:
+def test_a_40_mib_request_is_taken_in_and_sized_by_its_points(client: Client) -> None:
     request = _cloud_request(40 * MIB)
     assert request.ByteSize() > 40 * MIB
-    # Decoded whole and planned on: every point is at one spot, so there is nothing to grasp.
-    response = client.stub.PlanGrasps(request, timeout=120)
+    # Within the message limit, but 3.5 M points are more than the default point limit.
+    with pytest.raises(grpc.RpcError) as err:
+        client.stub.PlanGrasps(request, timeout=120)
+    assert err.value.code() == grpc.StatusCode.RESOURCE_EXHAUSTED
+    assert err.value.details().startswith("point_cloud.xyz: 3495253 points is more than")
+    assert "max_cloud_points" in err.value.details()
+    # A server that allows them decodes the cloud whole and plans on it: every point is at one
+    # spot, so there is nothing to grasp.
+    with (ServerProcess(args=["--max-cloud-points", "4000000"]) as roomy,
+          roomy.client(max_message_bytes=128 * MIB) as c):
+        response = c.stub.PlanGrasps(request, timeout=120)
     assert response.counts.input_points == 40 * MIB // 12
     assert response.counts.invalid_points == 0
     assert len(response.grasps) == 0

@@ -8,6 +8,7 @@ use std::time::Duration;
 use serde::Deserialize;
 
 use crate::inspect::RerunTarget;
+use crate::limits::Limits;
 
 /// Where TorchScript models run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum, Default)]
@@ -45,6 +46,12 @@ pub struct Config {
     pub max_message_bytes: usize,
     /// Calls served at once across all connections; more are refused with RESOURCE_EXHAUSTED.
     pub concurrency_limit: usize,
+    /// PlanGrasps and RegisterRobot calls served at once (each takes a core for tens of
+    /// milliseconds or more); more are refused with RESOURCE_EXHAUSTED, so a flood of them
+    /// leaves the other cores to SolveIK and the policies. Default: the cores less one.
+    pub heavy_concurrency_limit: usize,
+    /// What one call may cost.
+    pub limits: Limits,
     /// Deadline of a unary call when the client sets none (a shorter client deadline wins).
     pub request_timeout_secs: f64,
     /// How long shutdown waits for in-flight calls before it stops anyway.
@@ -83,6 +90,14 @@ fn rerun_target<'de, D: serde::Deserializer<'de>>(
     text.parse().map_err(serde::de::Error::custom)
 }
 
+/// The cores less one (at least one): what heavy calls may use at once by default.
+fn default_heavy_limit() -> usize {
+    std::thread::available_parallelism()
+        .map_or(1, std::num::NonZeroUsize::get)
+        .saturating_sub(1)
+        .max(1)
+}
+
 /// The message size limit the service is designed for: large full-frame clouds fit.
 pub const DEFAULT_MAX_MESSAGE_BYTES: usize = 64 * 1024 * 1024;
 
@@ -93,6 +108,8 @@ impl Default for Config {
             metrics_listen: Some(SocketAddr::from(([0, 0, 0, 0], 9090))),
             max_message_bytes: DEFAULT_MAX_MESSAGE_BYTES,
             concurrency_limit: 64,
+            heavy_concurrency_limit: default_heavy_limit(),
+            limits: Limits::default(),
             request_timeout_secs: 30.0,
             shutdown_grace_secs: 30.0,
             models_dir: PathBuf::from("models"),
@@ -179,6 +196,12 @@ impl Config {
         }
         if self.concurrency_limit == 0 {
             return Err(invalid("concurrency_limit", "must be at least 1"));
+        }
+        if self.heavy_concurrency_limit == 0 {
+            return Err(invalid("heavy_concurrency_limit", "must be at least 1"));
+        }
+        if let Some(field) = self.limits.zero() {
+            return Err(invalid(field, "must be at least 1"));
         }
         for (field, secs) in [
             ("request_timeout_secs", self.request_timeout_secs),

@@ -12,5 +12,6 @@ pub mod config;
 pub mod cpu_latency;
 pub mod inspect;
 pub mod learned;
+pub mod limits;
 pub mod rpc;
 pub mod server;

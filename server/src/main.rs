@@ -49,6 +49,27 @@ struct ServeArgs {
     /// Calls served at once; more are refused with RESOURCE_EXHAUSTED.
     #[arg(long, env = "GRASPD_CONCURRENCY_LIMIT")]
     concurrency_limit: Option<usize>,
+    /// PlanGrasps and RegisterRobot calls served at once (default: the cores less one).
+    #[arg(long, env = "GRASPD_HEAVY_CONCURRENCY_LIMIT")]
+    heavy_concurrency_limit: Option<usize>,
+    /// Points of a packed cloud.
+    #[arg(long, env = "GRASPD_MAX_CLOUD_POINTS")]
+    max_cloud_points: Option<usize>,
+    /// Pixels of a depth image.
+    #[arg(long, env = "GRASPD_MAX_IMAGE_PIXELS")]
+    max_image_pixels: Option<usize>,
+    /// IK targets of one SolveIK call.
+    #[arg(long, env = "GRASPD_MAX_IK_TARGETS")]
+    max_ik_targets: Option<usize>,
+    /// Largest per-target IK budget a request may ask for, microseconds.
+    #[arg(long, env = "GRASPD_MAX_IK_TIMEOUT_US")]
+    max_ik_timeout_us: Option<u32>,
+    /// Bytes of a URDF in RegisterRobot.
+    #[arg(long, env = "GRASPD_MAX_URDF_BYTES")]
+    max_urdf_bytes: Option<usize>,
+    /// Joint elements of a URDF in RegisterRobot.
+    #[arg(long, env = "GRASPD_MAX_URDF_JOINTS")]
+    max_urdf_joints: Option<usize>,
     /// Deadline of a unary call, seconds.
     #[arg(long, env = "GRASPD_REQUEST_TIMEOUT_SECS")]
     request_timeout_secs: Option<f64>,
@@ -128,9 +149,21 @@ impl ServeArgs {
         macro_rules! set {
             ($($field:ident),*) => { $(if let Some(value) = self.$field { config.$field = value; })* };
         }
+        macro_rules! limit {
+            ($($field:ident),*) => { $(if let Some(value) = self.$field { config.limits.$field = value; })* };
+        }
+        limit!(
+            max_cloud_points,
+            max_image_pixels,
+            max_ik_targets,
+            max_ik_timeout_us,
+            max_urdf_bytes,
+            max_urdf_joints
+        );
         set!(
             max_message_bytes,
             concurrency_limit,
+            heavy_concurrency_limit,
             request_timeout_secs,
             shutdown_grace_secs,
             models_dir,

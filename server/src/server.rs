@@ -102,6 +102,7 @@ pub async fn serve_on(
     let server = Server::builder()
         .layer(CallLayer::new(CallLimits {
             concurrency_limit: config.concurrency_limit,
+            heavy_concurrency_limit: config.heavy_concurrency_limit,
             request_timeout: config.request_timeout(),
             max_message_bytes: config.max_message_bytes,
         }))
@@ -179,7 +180,7 @@ fn planner(config: &Config) -> anyhow::Result<(Planner, Arc<Inspector>)> {
     tracing::info!(robots = ?robots.names(), robots_dir = %config.robots_dir.display(), "robots loaded");
     let inspector = Arc::new(Inspector::open(&config.rerun)?);
     let pipeline = Pipeline::new(Arc::new(robots), scorers, Arc::clone(&inspector) as _);
-    let planner = Planner::new(Arc::new(models), pipeline);
+    let planner = Planner::new(Arc::new(models), pipeline, config.limits);
     Ok((planner, inspector))
 }
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import queue
+import random
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -321,6 +322,7 @@ class ClientOptions(TypedDict, total=False):
     timeout: float | None
     max_message_bytes: int
     channel: grpc.Channel | None
+    busy_retries: int
 
 
 class PolicySession:
@@ -386,6 +388,10 @@ class Client:
     """A connection to one graspd server (or a load balancer in front of several).
 
     ``timeout`` is the default deadline of each call in seconds (``None``: no deadline).
+    ``busy_retries``: how many times a unary call the server refused as busy (RESOURCE_EXHAUSTED
+    "server busy", its admission limits) is sent again, after 50 ms, 100 ms, … (at most 1 s)
+    with jitter; 0 (the default) hands the refusal to the caller at once. Other refusals, such
+    as a request past a size limit, are never retried.
     """
 
     def __init__(
@@ -395,9 +401,13 @@ class Client:
         timeout: float | None = 30.0,
         max_message_bytes: int = _MAX_MESSAGE_BYTES,
         channel: grpc.Channel | None = None,
+        busy_retries: int = 0,
     ) -> None:
+        if busy_retries < 0:
+            raise ValueError(f"busy_retries: expected >= 0, got {busy_retries}")
         self.address = address
         self.timeout = timeout
+        self.busy_retries = busy_retries
         self._channel = channel or grpc.insecure_channel(
             address,
             options=[
@@ -439,11 +449,18 @@ class Client:
         *,
         timeout: float | None = None,
     ) -> _Response:
-        """One unary call with the default deadline; a failure raises ``GraspdError``."""
-        try:
-            return rpc(request, timeout=timeout if timeout is not None else self.timeout)
-        except grpc.RpcError as error:
-            raise GraspdError.from_rpc_error(method, error) from None
+        """One unary call with the default deadline (sent again while the server is busy, up
+        to ``busy_retries`` times); a failure raises ``GraspdError``."""
+        for attempt in range(self.busy_retries + 1):
+            try:
+                return rpc(request, timeout=timeout if timeout is not None else self.timeout)
+            except grpc.RpcError as error:
+                failure = GraspdError.from_rpc_error(method, error)
+            if not (failure.code == grpc.StatusCode.RESOURCE_EXHAUSTED
+                    and failure.details.startswith("server busy")) or attempt == self.busy_retries:
+                break
+            time.sleep(min(1.0, 0.05 * 2 ** attempt) * random.uniform(0.5, 1.0))
+        raise failure from None
 
     # --- health and reflection -------------------------------------------------------------
 

@@ -39,6 +39,9 @@ pub enum RegistryError {
     /// Built-ins are read-only.
     #[error("`{0}` is a built-in robot and cannot be replaced")]
     Builtin(String),
+    /// The caller went away (cancelled, or its deadline passed) before the change was made.
+    #[error("the call was cancelled or its deadline passed before the robot was registered")]
+    Abandoned,
     /// The shared store could not take the registration (nothing was registered).
     #[error("{0}")]
     Store(String),
@@ -222,6 +225,19 @@ impl RobotRegistry {
         source: &RobotSource,
         replace: bool,
     ) -> Result<Arc<Robot>, RegistryError> {
+        self.register_unless(name, chain, source, replace, &|| false)
+    }
+
+    /// As [`register`](Self::register), unless `abandoned()` says the caller has gone by the
+    /// time the registry is locked for the change: then nothing is stored or registered.
+    pub fn register_unless(
+        &self,
+        name: &str,
+        chain: Chain,
+        source: &RobotSource,
+        replace: bool,
+        abandoned: &dyn Fn() -> bool,
+    ) -> Result<Arc<Robot>, RegistryError> {
         let valid = (1..=64).contains(&name.len())
             && name
                 .chars()
@@ -238,6 +254,9 @@ impl RobotRegistry {
                 return Err(RegistryError::Exists(name.to_owned()));
             }
             _ => {}
+        }
+        if abandoned() {
+            return Err(RegistryError::Abandoned);
         }
         let stamp = match &self.store {
             None => None,
@@ -347,6 +366,20 @@ mod tests {
             Err(RegistryError::BadName(_))
         ));
         assert!(!registry.get("my-arm").unwrap().builtin);
+    }
+
+    #[test]
+    fn an_abandoned_registration_changes_nothing() {
+        let dir = store_dir("abandoned");
+        let registry = replica(&dir);
+        let source = ur5e_source(0.1);
+        let err = registry
+            .register_unless("late", source.chain().unwrap(), &source, false, &|| true)
+            .unwrap_err();
+        assert_eq!(err, RegistryError::Abandoned);
+        assert!(registry.get("late").is_none());
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     fn store_dir(tag: &str) -> std::path::PathBuf {

@@ -1,5 +1,6 @@
-//! The call layer around every gRPC method: admission under a global concurrency limit
-//! (RESOURCE_EXHAUSTED past it), the unary deadline (DEADLINE_EXCEEDED), the codes tonic's own
+//! The call layer around every gRPC method: admission under a global concurrency limit and, for
+//! the calls that cost a core each (PlanGrasps, RegisterRobot), a tighter one of their own
+//! (RESOURCE_EXHAUSTED past either, at once: no queue), the unary deadline (DEADLINE_EXCEEDED), the codes tonic's own
 //! codec produces mapped onto graspd's documented set, and per-method Prometheus metrics
 //! (`graspd_rpc_requests_total{method,code}`, `graspd_rpc_duration_seconds{method}`,
 //! `graspd_rpc_in_flight`).
@@ -32,11 +33,21 @@ const EXEMPT_PREFIXES: [&str; 3] = [
     "/grpc.reflection.v1alpha.ServerReflection/",
 ];
 
+/// Methods that take a core for tens of milliseconds or more: admitted under
+/// [`CallLimits::heavy_concurrency_limit`] as well, so that a flood of them cannot take every
+/// core from the light calls.
+const HEAVY_METHODS: [&str; 2] = [
+    "/graspd.v1.GraspPlanner/PlanGrasps",
+    "/graspd.v1.GraspPlanner/RegisterRobot",
+];
+
 /// Settings of the call layer.
 #[derive(Debug, Clone)]
 pub struct CallLimits {
     /// Calls served at once.
     pub concurrency_limit: usize,
+    /// Heavy calls served at once.
+    pub heavy_concurrency_limit: usize,
     /// Deadline of a unary call when the client's `grpc-timeout` is longer or absent.
     pub request_timeout: Duration,
     /// The configured message limit, quoted in the error for oversized requests.
@@ -53,14 +64,20 @@ pub struct CallLayer {
 struct Shared {
     limits: CallLimits,
     permits: Arc<Semaphore>,
+    heavy: Arc<Semaphore>,
 }
 
 impl CallLayer {
     /// A layer with these limits.
     pub fn new(limits: CallLimits) -> Self {
         let permits = Arc::new(Semaphore::new(limits.concurrency_limit));
+        let heavy = Arc::new(Semaphore::new(limits.heavy_concurrency_limit));
         Self {
-            shared: Arc::new(Shared { limits, permits }),
+            shared: Arc::new(Shared {
+                limits,
+                permits,
+                heavy,
+            }),
         }
     }
 }
@@ -111,13 +128,11 @@ where
         let deadline = client_timeout(request.headers()).map_or(limits.request_timeout, |client| {
             client.min(limits.request_timeout)
         });
+        let heavy = HEAVY_METHODS.contains(&request.uri().path());
         let permit = if exempt {
             Admission::Exempt
         } else {
-            match Arc::clone(&self.shared.permits).try_acquire_owned() {
-                Ok(permit) => Admission::Admitted(permit),
-                Err(_) => Admission::Refused,
-            }
+            self.shared.admit(heavy)
         };
         // The clone is the one that was made ready (tower's Clone-and-swap idiom).
         let clone = self.inner.clone();
@@ -132,7 +147,14 @@ where
                     ));
                     return Ok(observe(status.into_http(), method, start, None));
                 }
-                Admission::Admitted(permit) => Some(permit),
+                Admission::RefusedHeavy => {
+                    let status = Status::resource_exhausted(format!(
+                        "server busy: {} PlanGrasps or RegisterRobot calls in flight, the configured heavy_concurrency_limit; retry with backoff",
+                        limits.heavy_concurrency_limit
+                    ));
+                    return Ok(observe(status.into_http(), method, start, None));
+                }
+                Admission::Admitted(permits) => Some(permits),
                 Admission::Exempt => None,
             };
             if permit.is_some() {
@@ -160,9 +182,38 @@ where
 }
 
 enum Admission {
-    Admitted(OwnedSemaphorePermit),
+    Admitted(Permits),
     Refused,
+    RefusedHeavy,
     Exempt,
+}
+
+/// What an admitted call holds until its last byte is sent.
+struct Permits {
+    _call: OwnedSemaphorePermit,
+    _heavy: Option<OwnedSemaphorePermit>,
+}
+
+impl Shared {
+    /// A permit of the global pool, and of the heavy pool for a heavy call; refused at once
+    /// when either is used up.
+    fn admit(&self, heavy: bool) -> Admission {
+        let heavy = if heavy {
+            match Arc::clone(&self.heavy).try_acquire_owned() {
+                Ok(permit) => Some(permit),
+                Err(_) => return Admission::RefusedHeavy,
+            }
+        } else {
+            None
+        };
+        match Arc::clone(&self.permits).try_acquire_owned() {
+            Ok(call) => Admission::Admitted(Permits {
+                _call: call,
+                _heavy: heavy,
+            }),
+            Err(_) => Admission::Refused,
+        }
+    }
 }
 
 /// Maps tonic's codec status for an oversized request (OUT_OF_RANGE) onto RESOURCE_EXHAUSTED,
@@ -193,7 +244,7 @@ fn observe(
     response: http::Response<Body>,
     method: String,
     start: Instant,
-    permit: Option<OwnedSemaphorePermit>,
+    permit: Option<Permits>,
 ) -> http::Response<Body> {
     let (parts, body) = response.into_parts();
     let code = Status::from_header_map(&parts.headers).map(|status| status.code());
@@ -233,7 +284,7 @@ impl Record {
 struct ObservedBody {
     inner: Body,
     record: Option<Record>,
-    _permit: Option<OwnedSemaphorePermit>,
+    _permit: Option<Permits>,
 }
 
 impl HttpBody for ObservedBody {

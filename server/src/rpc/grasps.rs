@@ -16,6 +16,7 @@ use super::convert::{count, optional_isometry, pose};
 use super::pb;
 use super::pb::plan_grasps_request as wire;
 use super::status::{ApiError, invalid};
+use crate::limits::Limits;
 
 /// A proto3 number: zero is "not given".
 fn given<T: PartialEq + Default>(value: T) -> Option<T> {
@@ -26,12 +27,35 @@ fn given<T: PartialEq + Default>(value: T) -> Option<T> {
 /// full frame), the answer converted back.
 pub async fn plan_grasps(
     pipeline: &Pipeline,
+    limits: &Limits,
     request: pb::PlanGraspsRequest,
 ) -> Result<pb::PlanGraspsResponse, ApiError> {
+    check_size(&request, limits)?;
     let request = parse(request)?;
     let pipeline = pipeline.clone();
     let out = tokio::task::spawn_blocking(move || pipeline.plan(request)).await??;
     Ok(response(&out))
+}
+
+/// Refuses a cloud or a depth image past the limits before anything is decoded.
+fn check_size(request: &pb::PlanGraspsRequest, limits: &Limits) -> Result<(), Status> {
+    match &request.input {
+        Some(wire::Input::PointCloud(cloud)) => {
+            limits
+                .cloud_points()
+                .check("point_cloud.xyz", cloud.xyz.len() / 12, "points")
+        }
+        Some(wire::Input::DepthImage(image)) => {
+            let pixels = image
+                .intrinsics
+                .as_ref()
+                .map_or(0, |k| k.width as usize * k.height as usize);
+            limits
+                .image_pixels()
+                .check("depth_image.intrinsics", pixels, "pixels")
+        }
+        None => Ok(()),
+    }
 }
 
 /// The wire request in domain terms.

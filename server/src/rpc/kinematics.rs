@@ -18,6 +18,7 @@ use super::convert::{
 };
 use super::pb;
 use super::status::{ApiError, invalid};
+use crate::limits::Limits;
 
 /// Batches up to this size of closed-form solves run on the async worker (microseconds each);
 /// anything bigger or numerical goes to the blocking pool.
@@ -54,7 +55,19 @@ struct IkCall {
 impl IkCall {
     /// Parses the request against the registry; unset tolerances and budget take
     /// [`IkRequest::default`]'s.
-    fn parse(registry: &RobotRegistry, request: &pb::SolveIkRequest) -> Result<Self, ApiError> {
+    fn parse(
+        registry: &RobotRegistry,
+        limits: &Limits,
+        request: &pb::SolveIkRequest,
+    ) -> Result<Self, ApiError> {
+        limits
+            .ik_targets()
+            .check("targets_in_base", request.targets_in_base.len(), "targets")?;
+        limits.ik_timeout_us().check(
+            "timeout_us",
+            request.timeout_us as usize,
+            "microseconds a target",
+        )?;
         let robot = registry.lookup(&request.robot)?;
         let chain = chain_for(&robot, request.tip_from_tcp.as_ref())?;
         if request.targets_in_base.is_empty() {
@@ -142,9 +155,10 @@ impl IkCall {
 /// pool, where a call whose client has gone stops between targets.
 pub async fn solve_ik(
     registry: &RobotRegistry,
+    limits: &Limits,
     request: pb::SolveIkRequest,
 ) -> Result<pb::SolveIkResponse, ApiError> {
-    let call = IkCall::parse(registry, &request)?;
+    let call = IkCall::parse(registry, limits, &request)?;
     if call.analytic() && call.targets.len() <= INLINE_ANALYTIC_TARGETS {
         return call.solve(&AtomicBool::new(false));
     }
@@ -247,10 +261,13 @@ pub fn forward_kinematics(
 }
 
 /// RegisterRobot: the chain from the URDF between the two links, with an optional TCP, added
-/// to the registry.
-pub fn register_robot(
-    registry: &RobotRegistry,
-    request: &pb::RegisterRobotRequest,
+/// to the registry. The URDF's size and joints are checked against the limits first; the
+/// chain is built on the blocking pool, and a call whose client has gone or whose deadline
+/// passed registers nothing.
+pub async fn register_robot(
+    registry: Arc<RobotRegistry>,
+    limits: &Limits,
+    request: pb::RegisterRobotRequest,
 ) -> Result<pb::RegisterRobotResponse, ApiError> {
     for (field, value) in [
         ("name", &request.name),
@@ -262,6 +279,24 @@ pub fn register_robot(
             return Err(invalid(field, "missing").into());
         }
     }
+    limits
+        .urdf_bytes()
+        .check("urdf", request.urdf.len(), "bytes")?;
+    limits.urdf_joints().check(
+        "urdf",
+        request.urdf.matches("<joint").count(),
+        "joint elements",
+    )?;
+    let cancelled = Arc::new(AtomicBool::new(false));
+    let _guard = CancelOnDrop(Arc::clone(&cancelled));
+    tokio::task::spawn_blocking(move || register(&registry, &request, &cancelled)).await?
+}
+
+fn register(
+    registry: &RobotRegistry,
+    request: &pb::RegisterRobotRequest,
+    cancelled: &AtomicBool,
+) -> Result<pb::RegisterRobotResponse, ApiError> {
     let chain = Chain::from_urdf(&request.urdf, &request.base_link, &request.tip_link)?;
     let tcp = optional_isometry("tip_from_tcp", request.tip_from_tcp.as_ref())?;
     let chain = match tcp {
@@ -276,7 +311,10 @@ pub fn register_robot(
         &request.tip_link,
         tcp.as_ref(),
     );
-    let robot = registry.register(&request.name, chain, &source, request.replace)?;
+    let robot =
+        registry.register_unless(&request.name, chain, &source, request.replace, &|| {
+            cancelled.load(Ordering::Relaxed)
+        })?;
     tracing::info!(robot = %robot.name, dof = robot.chain.dof(), analytic = robot.chain.is_ur_like(), "robot registered");
     Ok(pb::RegisterRobotResponse {
         robot: Some(robot_info(&robot)),

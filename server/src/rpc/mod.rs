@@ -18,6 +18,7 @@ use tonic::{Request, Response, Status, Streaming};
 use graspd_pipeline::{Pipeline, RobotRegistry};
 
 use crate::learned::{self, ModelKind, ModelRegistry};
+use crate::limits::Limits;
 
 /// The generated protobuf and gRPC code of package `graspd.v1`.
 #[allow(
@@ -41,15 +42,21 @@ pub use status::{ApiError, invalid};
 pub struct Planner {
     models: Arc<ModelRegistry>,
     pipeline: Pipeline,
+    limits: Limits,
 }
 
 impl Planner {
-    /// A planner serving these models, planning grasps through `pipeline`.
-    pub fn new(models: Arc<ModelRegistry>, pipeline: Pipeline) -> Self {
-        Self { models, pipeline }
+    /// A planner serving these models, planning grasps through `pipeline`, refusing calls past
+    /// `limits`.
+    pub fn new(models: Arc<ModelRegistry>, pipeline: Pipeline, limits: Limits) -> Self {
+        Self {
+            models,
+            pipeline,
+            limits,
+        }
     }
 
-    fn robots(&self) -> &RobotRegistry {
+    fn robots(&self) -> &Arc<RobotRegistry> {
         self.pipeline.robots()
     }
 }
@@ -61,7 +68,7 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
         request: Request<pb::SolveIkRequest>,
     ) -> Result<Response<pb::SolveIkResponse>, Status> {
         Ok(Response::new(
-            kinematics::solve_ik(self.robots(), request.into_inner()).await?,
+            kinematics::solve_ik(self.robots(), &self.limits, request.into_inner()).await?,
         ))
     }
 
@@ -79,10 +86,14 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
         &self,
         request: Request<pb::RegisterRobotRequest>,
     ) -> Result<Response<pb::RegisterRobotResponse>, Status> {
-        Ok(Response::new(kinematics::register_robot(
-            self.robots(),
-            request.get_ref(),
-        )?))
+        Ok(Response::new(
+            kinematics::register_robot(
+                Arc::clone(self.robots()),
+                &self.limits,
+                request.into_inner(),
+            )
+            .await?,
+        ))
     }
 
     async fn list_robots(
@@ -97,7 +108,7 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
         request: Request<pb::PlanGraspsRequest>,
     ) -> Result<Response<pb::PlanGraspsResponse>, Status> {
         Ok(Response::new(
-            grasps::plan_grasps(&self.pipeline, request.into_inner()).await?,
+            grasps::plan_grasps(&self.pipeline, &self.limits, request.into_inner()).await?,
         ))
     }
 

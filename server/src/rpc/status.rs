@@ -87,6 +87,7 @@ impl From<RegistryError> for ApiError {
             RegistryError::Builtin(_) => Status::failed_precondition(format!("name: {err}")),
             // The shared store failing is the server's trouble, and may pass.
             RegistryError::Store(_) => Status::unavailable(err.to_string()),
+            RegistryError::Abandoned => Status::cancelled(err.to_string()),
             err => invalid("name", err),
         })
     }

@@ -101,11 +101,11 @@ def _grasps(args: argparse.Namespace) -> int:
                         depth_scale_sigma=args.depth_scale_sigma)
     progress = None if args.quiet else stderr_progress
     if args.address is not None:
-        with Client(args.address) as client:
+        with Client(args.address, busy_retries=20) as client:
             records = evaluate(client, config, progress=progress)
     else:
         with (ServerProcess(binary=args.server_binary, models_dir=args.models_dir) as server,
-              server.client() as client):
+              server.client(busy_retries=20) as client):
             records = evaluate(client, config, progress=progress)
     rows = summarise(records, config)
     title = (f"grasp success, clutter {config.clutter}, objects {config.objects}, seed "

@@ -520,10 +520,10 @@ def _client(address: str | None) -> Iterator[Any]:
     from graspd.process import ServerProcess
 
     if address is not None:
-        with Client(address, timeout=120.0) as client:
+        with Client(address, timeout=120.0, busy_retries=20) as client:
             yield client
         return
-    with ServerProcess() as server, server.client(timeout=120.0) as client:
+    with ServerProcess() as server, server.client(timeout=120.0, busy_retries=20) as client:
         yield client
 
 
