@@ -1,11 +1,13 @@
 //! Geometric value types shared by graspd's perception and grasp planning: [`Aabb`], an
 //! axis-aligned box (workspaces, crop boxes, cluster bounds), [`Plane`], a plane with a unit
 //! normal (the table), and [`DepthView`], what a depth frame observed (which space it saw free,
-//! which its surfaces hide). Single precision, like the point clouds they describe; the frame is
+//! which its surfaces hide), and [`Cancel`], the token long stages stop on. Single precision, like the point clouds they describe; the frame is
 //! whatever the value's name says (`workspace_in_world`).
 
+mod cancel;
 mod depth_view;
 
+pub use cancel::Cancel;
 pub use depth_view::{DepthView, Pinhole, Seen};
 
 use nalgebra::{Point3, Unit, Vector3};

@@ -8,6 +8,7 @@
 //! ([`crate::visibility`]); its outcome is counted in a [`GraspCounts`]. Work is split over
 //! threads and the result does not depend on how.
 
+use graspd_geometry::Cancel;
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -42,6 +43,9 @@ pub struct SamplerParams {
     /// Keep every refused frame with its reason, and the planner every candidate's score (for
     /// inspection; costs memory and time, never changes results).
     pub keep_rejected: bool,
+    /// Stops the draw early once cancelled (what was drawn so far is returned; the caller
+    /// reads the token too and refuses the call).
+    pub cancel: Cancel,
 }
 
 impl Default for SamplerParams {
@@ -55,6 +59,7 @@ impl Default for SamplerParams {
             pregrasp_distance: 0.10,
             visibility: VisibilityParams::default(),
             keep_rejected: false,
+            cancel: Cancel::default(),
         }
     }
 }
@@ -151,6 +156,9 @@ pub fn sample(
     picks
         .par_iter()
         .map_init(Scratch::default, |scratch, &index| {
+            if params.cancel.is_cancelled() {
+                return Sampled::default();
+            }
             frames.at_point(index, scratch)
         })
         .collect::<Vec<_>>()

@@ -86,6 +86,9 @@ pub enum PerceptionError {
         /// Why, in words.
         reason: &'static str,
     },
+    /// The call was cancelled (its client went away or its deadline passed) mid-way.
+    #[error("cancelled: the call's client went away or its deadline passed")]
+    Cancelled,
 }
 
 impl PerceptionError {
@@ -100,6 +103,7 @@ impl PerceptionError {
             | Self::CloudTooLarge { field, .. }
             | Self::UnknownObject { field, .. }
             | Self::Unsupported { field, .. } => field,
+            Self::Cancelled => "",
         }
     }
 }

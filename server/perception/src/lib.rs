@@ -47,7 +47,7 @@ pub use cloud::{
     MAX_INPUT_POINTS, PixelMap, decode_point_cloud, deproject_depth,
 };
 pub use error::PerceptionError;
-pub use graspd_geometry::{Aabb, DepthView, Pinhole, Plane, Seen};
+pub use graspd_geometry::{Aabb, Cancel, DepthView, Pinhole, Plane, Seen};
 pub use normals::{Normals, estimate_normals};
 pub use outliers::statistical_inliers;
 pub use pipeline::{

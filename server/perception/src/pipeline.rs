@@ -10,7 +10,7 @@
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use graspd_geometry::{Aabb, Plane};
+use graspd_geometry::{Aabb, Cancel, Plane};
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 
 use crate::cloud::{CameraCloud, PixelMap};
@@ -18,7 +18,7 @@ use crate::error::PerceptionError;
 use crate::normals::estimate_normals;
 use crate::outliers::statistical_inliers;
 use crate::plane::{RansacParams, fit_plane};
-use crate::segment::{Cluster, euclidean_clusters};
+use crate::segment::{Cluster, euclidean_clusters_or_cancelled};
 use crate::spatial::{Neighbourhoods, PointIndex};
 use crate::voxel::voxel_downsample;
 
@@ -48,6 +48,8 @@ pub struct PerceptionParams {
     pub normal_neighbours: usize,
     /// Seed of every random choice (RANSAC).
     pub seed: u64,
+    /// Stops the work between stages ([`PerceptionError::Cancelled`]).
+    pub cancel: Cancel,
 }
 
 impl Default for PerceptionParams {
@@ -64,11 +66,21 @@ impl Default for PerceptionParams {
             min_cluster_points: 20,
             normal_neighbours: 16,
             seed: 0,
+            cancel: Cancel::default(),
         }
     }
 }
 
 impl PerceptionParams {
+    /// [`PerceptionError::Cancelled`] once the call's token is cancelled.
+    fn check_cancel(&self) -> Result<(), PerceptionError> {
+        if self.cancel.is_cancelled() {
+            Err(PerceptionError::Cancelled)
+        } else {
+            Ok(())
+        }
+    }
+
     /// Checks every value is in range.
     ///
     /// # Errors
@@ -440,6 +452,7 @@ pub fn perceive(
     );
     counts.workspace_points = cropped.points_in_world.len();
     laps.lap("crop");
+    params.check_cancel()?;
 
     let voxels = voxel_downsample(
         &cropped.points_in_world,
@@ -449,16 +462,19 @@ pub fn perceive(
     drop(cropped.points_in_world);
     counts.voxel_points = voxels.points.len();
     laps.lap("voxel");
+    params.check_cancel()?;
 
     let split = split_table(&voxels.points, params, &camera_in_world);
     counts.table_points = split.on_table;
     counts.below_table_points = split.below_table;
     laps.lap("plane");
+    params.check_cancel()?;
 
     let objects = remove_outliers(&split, voxels.points.len(), params);
     counts.outlier_points = objects.outliers;
     counts.object_points = objects.points.len();
     laps.lap("outliers");
+    params.check_cancel()?;
 
     let normals = estimate_normals(
         &objects.points,
@@ -467,13 +483,16 @@ pub fn perceive(
         &camera_in_world,
     );
     laps.lap("normals");
+    params.check_cancel()?;
 
-    let clustering = euclidean_clusters(
+    let clustering = euclidean_clusters_or_cancelled(
         &objects.points,
         &objects.hoods,
         params.cluster_tolerance,
         params.min_cluster_points,
+        &params.cancel,
     );
+    params.check_cancel()?;
     counts.objects = clustering.clusters.len();
     counts.unclustered_points = clustering.labels.iter().filter(|l| l.is_none()).count();
     let object_index = PointIndex::new(&objects.points);
@@ -668,7 +687,12 @@ fn remove_outliers(
 ) -> ObjectPoints {
     let (rest, voxel_of_rest) = (&split.rest, &split.voxel_of_rest);
     let radius = params.cluster_tolerance.max(2.5 * params.voxel_size);
-    let hoods = Neighbourhoods::within_radius(rest, &PointIndex::new(rest), radius);
+    let hoods = Neighbourhoods::within_radius_or_cancelled(
+        rest,
+        &PointIndex::new(rest),
+        radius,
+        &params.cancel,
+    );
     let keep = if params.outlier_neighbours == 0 {
         vec![true; rest.len()]
     } else {

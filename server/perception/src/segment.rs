@@ -3,7 +3,7 @@
 
 use std::collections::VecDeque;
 
-use graspd_geometry::Aabb;
+use graspd_geometry::{Aabb, Cancel};
 use nalgebra::{Point3, Vector3};
 
 use crate::spatial::Neighbourhoods;
@@ -52,7 +52,25 @@ pub fn euclidean_clusters(
     tolerance: f32,
     min_points: usize,
 ) -> Clustering {
-    let components = connected_components(points.len(), neighbourhoods, tolerance);
+    euclidean_clusters_or_cancelled(
+        points,
+        neighbourhoods,
+        tolerance,
+        min_points,
+        &Cancel::default(),
+    )
+}
+
+/// As [`euclidean_clusters`], stopping the walk when `cancel` is cancelled (the caller reads
+/// the token and drops the result).
+pub fn euclidean_clusters_or_cancelled(
+    points: &[Point3<f32>],
+    neighbourhoods: &Neighbourhoods,
+    tolerance: f32,
+    min_points: usize,
+    cancel: &Cancel,
+) -> Clustering {
+    let components = connected_components(points.len(), neighbourhoods, tolerance, cancel);
     rank_components(points, components, min_points)
 }
 
@@ -63,6 +81,7 @@ fn connected_components(
     count: usize,
     neighbourhoods: &Neighbourhoods,
     tolerance: f32,
+    cancel: &Cancel,
 ) -> Vec<Vec<u32>> {
     const UNSEEN: u32 = u32::MAX;
     let tolerance_squared = tolerance * tolerance;
@@ -79,7 +98,12 @@ fn connected_components(
             *c = id;
         }
         queue.push_back(seed as u32);
+        let mut walked = 0_u32;
         while let Some(i) = queue.pop_front() {
+            walked = walked.wrapping_add(1);
+            if walked.is_multiple_of(4096) && cancel.is_cancelled() {
+                return components;
+            }
             let reach = neighbourhoods
                 .of(i as usize)
                 .iter()

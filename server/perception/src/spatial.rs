@@ -4,7 +4,7 @@
 
 use std::num::NonZero;
 
-use graspd_geometry::Aabb;
+use graspd_geometry::{Aabb, Cancel};
 use kiddo::SquaredEuclidean;
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use nalgebra::Point3;
@@ -163,6 +163,19 @@ impl Neighbourhoods {
     /// in parallel; each list sorted by distance, then index.
     #[must_use]
     pub fn within_radius(points: &[Point3<f32>], index: &PointIndex, radius: f32) -> Self {
+        Self::within_radius_or_cancelled(points, index, radius, &Cancel::default())
+    }
+
+    /// As [`within_radius`](Self::within_radius), with the points not yet searched when
+    /// `cancel` is cancelled left without neighbours (the caller reads the token and drops the
+    /// result).
+    #[must_use]
+    pub fn within_radius_or_cancelled(
+        points: &[Point3<f32>],
+        index: &PointIndex,
+        radius: f32,
+        cancel: &Cancel,
+    ) -> Self {
         use rayon::prelude::*;
         let radius_squared = radius * radius;
         let lists: Vec<Vec<Neighbour>> = points
@@ -172,6 +185,9 @@ impl Neighbourhoods {
                 let Some(tree) = &index.tree else {
                     return Vec::new();
                 };
+                if cancel.is_cancelled() {
+                    return Vec::new();
+                }
                 let mut found: Vec<Neighbour> = tree
                     .within_unsorted::<SquaredEuclidean>(&[p.x, p.y, p.z], radius_squared)
                     .into_iter()

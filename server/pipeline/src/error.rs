@@ -36,6 +36,9 @@ pub enum PlanningError {
         /// The loaded grasp-quality models.
         loaded: Vec<String>,
     },
+    /// The call was cancelled (its client went away or its deadline passed) mid-way.
+    #[error("cancelled: the call's client went away or its deadline passed")]
+    Cancelled,
     /// The perceived scene did not make a grasp scene (a broken invariant, not bad input).
     #[error(transparent)]
     Scene(#[from] graspd_grasp::scene::SceneError),

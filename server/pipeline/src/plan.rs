@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use graspd_grasp::{GraspCounts, GraspScene, Gripper, PlanParams, PlannedGrasp, Planning, Ranking};
-use graspd_perception::{Aabb, PerceptionCounts, PerceptionParams, Plane, Scene};
+use graspd_perception::{Aabb, Cancel, PerceptionCounts, PerceptionParams, Plane, Scene};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 
 use crate::error::PlanningError;
@@ -46,6 +46,8 @@ pub struct PlanRequest {
     pub seed: u64,
     /// The grasp-quality model of learned ranking (`None`: the default).
     pub grasp_model: Option<String>,
+    /// Stops the call's work between stages once cancelled.
+    pub cancel: Cancel,
 }
 
 /// A planned grasp with everything a cell needs.
@@ -143,6 +145,7 @@ struct Call {
     reach: Option<Reach>,
     /// The learned scorer and its name, when the ranking is learned.
     scorer: Option<NamedScorer>,
+    cancel: Cancel,
 }
 
 /// What every PlanGrasps call shares.
@@ -200,6 +203,7 @@ impl Pipeline {
     fn resolve(&self, request: PlanRequest) -> Result<Call, PlanningError> {
         let gripper = request.gripper.resolve()?;
         let mut perception = request.perception.resolve(request.seed)?;
+        perception.cancel = request.cancel.clone();
         if request.world_from_camera.is_none() {
             // Without the camera pose "up" is unknown: take the dominant plane at any tilt.
             perception.plane_max_tilt = std::f32::consts::FRAC_PI_2;
@@ -209,6 +213,8 @@ impl Pipeline {
             .grasp
             .resolve(request.workspace, request.seed, scorer.is_some())?;
         let scorer = scorer.filter(|_| params.ranking == Ranking::Learned);
+        let mut params = params;
+        params.sampler.cancel = request.cancel.clone();
         let motion = request.motion.resolve()?;
         let reach = request
             .reach
@@ -228,6 +234,7 @@ impl Pipeline {
             motion,
             reach,
             scorer,
+            cancel: request.cancel,
         })
     }
 
@@ -244,8 +251,17 @@ impl Pipeline {
             motion,
             reach,
             scorer,
+            cancel,
         } = call;
+        let stop = || {
+            if cancel.is_cancelled() {
+                Err(PlanningError::Cancelled)
+            } else {
+                Ok(())
+            }
+        };
         let cloud = frame.decode()?;
+        stop()?;
         // What the camera saw free, from the depth image (or the cloud's virtual image).
         let start = Instant::now();
         let intrinsics = match &frame {
@@ -254,6 +270,7 @@ impl Pipeline {
         };
         let view = graspd_perception::depth_view(&cloud, intrinsics.as_ref(), &world_from_camera);
         let view_time = start.elapsed();
+        stop()?;
         let observed = self.observer.is_on();
         let input_in_world = if observed {
             let pose: Isometry3<f32> = world_from_camera.cast();
@@ -292,6 +309,7 @@ impl Pipeline {
             &scene.camera_in_world(),
             scorer.as_ref().map(|(_, scorer)| scorer.as_ref()),
         )?;
+        stop()?;
         timings.extend(planning.stages.iter().copied());
         let Planning {
             grasps: planned,
@@ -303,7 +321,8 @@ impl Pipeline {
 
         let start = Instant::now();
         let (grasps, unreachable) =
-            keep_reachable(planned, &gripper, &motion, reach.as_ref(), wanted);
+            keep_reachable(planned, &gripper, &motion, reach.as_ref(), wanted, &cancel);
+        stop()?;
         if reach.is_some() {
             timings.push(("reachability", start.elapsed()));
         }
@@ -364,13 +383,14 @@ fn keep_reachable(
     motion: &GraspMotion,
     reach: Option<&Reach>,
     wanted: usize,
+    cancel: &Cancel,
 ) -> (Vec<GraspOut>, u32) {
     // The robot's chain with this gripper's TCP, once per call.
     let chain = reach.map(|reach| (reach, reach.tcp_chain(gripper)));
     let mut grasps = Vec::new();
     let mut unreachable = 0_u32;
     for grasp in planned {
-        if grasps.len() >= wanted {
+        if grasps.len() >= wanted || cancel.is_cancelled() {
             break;
         }
         let mut out = GraspOut::place(grasp, gripper, motion);

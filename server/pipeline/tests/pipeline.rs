@@ -153,3 +153,41 @@ fn reachability_keeps_grasps_with_smooth_paths_only() {
         assert!((up.normalize() - Vector3::z()).norm() < 1e-2, "{up:?}");
     }
 }
+
+#[test]
+fn a_cancelled_call_stops_and_says_so() {
+    use graspd_perception::Cancel;
+    // Cancelled before it starts: refused after decoding, nothing planned.
+    let (cancel, flag) = Cancel::new();
+    flag.store(true, std::sync::atomic::Ordering::Relaxed);
+    let mut request = common::request(frame());
+    request.cancel = cancel;
+    let err = common::pipeline().plan(request).unwrap_err();
+    assert!(matches!(err, PlanningError::Cancelled), "{err}");
+    // Cancelled while it runs: the call ends with Cancelled, not with grasps.
+    let (cancel, flag) = Cancel::new();
+    let mut request = common::request(frame());
+    request.cancel = cancel;
+    request.grasp.num_samples = Some(20_000);
+    let canceller = std::thread::Builder::new()
+        .name("canceller".into())
+        .spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+            flag.store(true, std::sync::atomic::Ordering::Relaxed);
+        })
+        .unwrap();
+    let outcome = common::pipeline().plan(request);
+    canceller.join().unwrap();
+    assert!(
+        matches!(outcome, Err(PlanningError::Cancelled)),
+        "{outcome:?}"
+    );
+    // A token never cancelled changes nothing.
+    let (cancel, _flag) = Cancel::new();
+    let mut request = common::request(frame());
+    request.cancel = cancel;
+    let with_token = common::pipeline().plan(request).unwrap();
+    let plain = common::pipeline().plan(common::request(frame())).unwrap();
+    assert_eq!(with_token.grasps.len(), plain.grasps.len());
+    assert_eq!(with_token.counts, plain.counts);
+}

@@ -18,6 +18,16 @@ use tonic::body::Body;
 use tonic::{Code, Status};
 use tower::{Layer, Service};
 
+/// Sets its flag when dropped: a handler future dropped (the client gone, the deadline passed)
+/// stops the work it handed to the blocking pool at the work's next check.
+pub struct CancelOnDrop(pub Arc<std::sync::atomic::AtomicBool>);
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
 /// Metric: calls answered, by method and gRPC code.
 pub const REQUESTS_TOTAL: &str = "graspd_rpc_requests_total";
 /// Metric: call duration in seconds (until the last byte of the response), by method.

@@ -3,7 +3,7 @@
 //! defaults and bounds are the pipeline's.
 
 use graspd_grasp::{GraspCounts, Gripper, Ranking};
-use graspd_perception::{Aabb, CameraIntrinsics, DepthEncoding, PerceptionCounts};
+use graspd_perception::{Aabb, CameraIntrinsics, Cancel, DepthEncoding, PerceptionCounts};
 use graspd_pipeline::{
     ApproachSetting, CustomGripper, Frame, GraspMotion, GraspOut, GraspSettings, GripperChoice,
     MotionSettings, PerceptionSettings, Pipeline, PlanOut, PlanRequest, RankingChoice,
@@ -12,6 +12,7 @@ use graspd_pipeline::{
 use nalgebra::{Isometry3, Point3, Vector3};
 use tonic::Status;
 
+use super::call::CancelOnDrop;
 use super::convert::{count, optional_isometry, pose};
 use super::pb;
 use super::pb::plan_grasps_request as wire;
@@ -31,7 +32,10 @@ pub async fn plan_grasps(
     request: pb::PlanGraspsRequest,
 ) -> Result<pb::PlanGraspsResponse, ApiError> {
     check_size(&request, limits)?;
-    let request = parse(request)?;
+    let mut request = parse(request)?;
+    let (cancel, flag) = Cancel::new();
+    request.cancel = cancel;
+    let _guard = CancelOnDrop(flag);
     let pipeline = pipeline.clone();
     let out = tokio::task::spawn_blocking(move || pipeline.plan(request)).await??;
     Ok(response(&out))
@@ -100,6 +104,7 @@ fn parse(request: pb::PlanGraspsRequest) -> Result<PlanRequest, Status> {
             .transpose()?,
         seed: request.seed,
         grasp_model: given(request.grasp_model),
+        cancel: Cancel::default(),
         frame: frame(request.input)?,
     })
 }

@@ -13,6 +13,7 @@ use graspd_pipeline::{Robot, RobotRegistry, RobotSource};
 use nalgebra::Isometry3;
 use tonic::Status;
 
+use super::call::CancelOnDrop;
 use super::convert::{
     count, isometry, joints_within_limits, micros, optional_isometry, pose, robot_info, tolerance,
 };
@@ -33,15 +34,6 @@ fn chain_for(robot: &Robot, tip_from_tcp: Option<&pb::Pose>) -> Result<Chain, St
             .clone()
             .with_tip_from_tcp(tcp)
             .map_err(|err| invalid("tip_from_tcp", err)),
-    }
-}
-
-/// Sets its flag when dropped: a handler future dropped (client gone, deadline) stops the batch.
-struct CancelOnDrop(Arc<AtomicBool>);
-
-impl Drop for CancelOnDrop {
-    fn drop(&mut self) {
-        self.0.store(true, Ordering::Relaxed);
     }
 }
 

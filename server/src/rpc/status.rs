@@ -39,8 +39,11 @@ impl From<Status> for ApiError {
 
 impl From<PerceptionError> for ApiError {
     fn from(err: PerceptionError) -> Self {
-        // Every perception error names its request field already.
-        Self(Status::invalid_argument(err.to_string()))
+        match err {
+            PerceptionError::Cancelled => Self(Status::cancelled(err.to_string())),
+            // Every other perception error names its request field already.
+            err => Self(Status::invalid_argument(err.to_string())),
+        }
     }
 }
 
@@ -75,6 +78,7 @@ impl From<PlanningError> for ApiError {
             PlanningError::Robot(_) => Self(Status::not_found(err.to_string())),
             PlanningError::NoModel => Self(Status::failed_precondition(err.to_string())),
             PlanningError::UnknownModel { .. } => Self(Status::not_found(err.to_string())),
+            PlanningError::Cancelled => Self(Status::cancelled(err.to_string())),
             err => internal(&err),
         }
     }

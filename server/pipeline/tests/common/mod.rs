@@ -78,6 +78,7 @@ pub fn request(rendered: Rendered) -> PlanRequest {
         reach: None,
         seed: 0,
         grasp_model: None,
+        cancel: graspd_perception::Cancel::default(),
     }
 }
 
