@@ -111,3 +111,45 @@ def test_a_server_without_grasp_models_refuses_learned_ranking(tmp_path: Path,
             c.plan_grasps(**_kwargs(frame), ranking="learned")
         assert refused.value.code == grpc.StatusCode.FAILED_PRECONDITION
         assert c.plan_grasps(**_kwargs(frame), ranking="auto").ranking == "ANALYTIC"
+
+
+def _wait_for(predicate: Any, timeout: float = 20.0) -> None:
+    import time
+
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.1)
+
+
+def test_sighup_reloads_models_and_keeps_each_one_whose_new_file_is_refused(
+        tmp_path: Path, frame: DepthFrame) -> None:
+    import shutil
+
+    for file in ["width_logistic.pt", "width_logistic.toml"]:
+        shutil.copy(MODELS / file, tmp_path / file)
+    with ServerProcess(models_dir=tmp_path) as process, process.client(timeout=60) as c:
+        def learned() -> list[float]:
+            return [g.learned for g in c.plan_grasps(**_kwargs(frame), ranking="learned").grasps]
+
+        before = learned()
+        # The file is corrupted and a model that answers NaN is added: after SIGHUP the old
+        # model still ranks, and ListModels says what was refused.
+        (tmp_path / "width_logistic.pt").write_bytes(b"not a model")
+        for file in ["nan.pt", "nan.toml"]:
+            shutil.copy(MODELS / file, tmp_path / file)
+        process.hangup()
+
+        def refused() -> set[str]:
+            response = c.stub.ListModels(policy_pb2.ListModelsRequest())
+            return {Path(r.path).name for r in response.refused}
+
+        _wait_for(lambda: refused() == {"width_logistic.toml", "nan.toml"})
+        assert [m.name for m in c.list_models()] == ["width_logistic"]
+        assert learned() == before
+        # A good file again, under a new name: served after the next SIGHUP.
+        shutil.copy(MODELS / "width_logistic.pt", tmp_path / "width_logistic.pt")
+        (tmp_path / "nan.toml").unlink()
+        process.hangup()
+        _wait_for(lambda: refused() == set())
+        assert learned() == before

@@ -9,6 +9,7 @@ use serde::Deserialize;
 
 use crate::inspect::RerunTarget;
 use crate::limits::Limits;
+use crate::tls::TlsFiles;
 
 /// Where TorchScript models run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum, Default)]
@@ -81,6 +82,18 @@ pub struct Config {
     /// Recording of PlanGrasps calls: `off`, `save:DIR` or `connect:ADDR` (rerun).
     #[serde(deserialize_with = "rerun_target")]
     pub rerun: RerunTarget,
+    /// PEM certificate chain of the gRPC listener (leaf first); with `tls_key`, the listener
+    /// speaks TLS only. `None`: plaintext.
+    pub tls_cert: Option<PathBuf>,
+    /// PEM private key of `tls_cert`.
+    pub tls_key: Option<PathBuf>,
+    /// PEM CA certificates for mutual TLS: a client must present a certificate signed by one
+    /// of them. Needs `tls_cert` and `tls_key`.
+    pub tls_client_ca: Option<PathBuf>,
+    /// Bearer tokens, one a line (`#` comments, blank lines skipped), re-read on SIGHUP: every
+    /// call but health and reflection must carry `authorization: Bearer <token>` with one of
+    /// them. An empty file refuses every such call. `None`: no token is asked for.
+    pub tokens_file: Option<PathBuf>,
 }
 
 fn rerun_target<'de, D: serde::Deserializer<'de>>(
@@ -122,6 +135,10 @@ impl Default for Config {
             log_format: LogFormat::Text,
             log_level: "info".to_owned(),
             rerun: RerunTarget::Off,
+            tls_cert: None,
+            tls_key: None,
+            tls_client_ca: None,
+            tokens_file: None,
         }
     }
 }
@@ -211,7 +228,27 @@ impl Config {
                 return Err(invalid(field, "must be a positive number of seconds"));
             }
         }
+        match (&self.tls_cert, &self.tls_key) {
+            (Some(_), None) => return Err(invalid("tls_key", "must be set with tls_cert")),
+            (None, Some(_)) => return Err(invalid("tls_cert", "must be set with tls_key")),
+            _ => {}
+        }
+        if self.tls_client_ca.is_some() && self.tls_cert.is_none() {
+            return Err(invalid(
+                "tls_client_ca",
+                "needs tls_cert and tls_key: mutual TLS is TLS first",
+            ));
+        }
         Ok(())
+    }
+
+    /// The listener's TLS files, when TLS is configured.
+    pub fn tls_files(&self) -> Option<TlsFiles> {
+        Some(TlsFiles {
+            cert: self.tls_cert.clone()?,
+            key: self.tls_key.clone()?,
+            client_ca: self.tls_client_ca.clone(),
+        })
     }
 
     /// The unary-call deadline.
@@ -274,5 +311,33 @@ mod tests {
                 .to_string()
                 .contains("request_timeout_secs")
         );
+    }
+
+    #[test]
+    fn tls_needs_cert_and_key_together() {
+        assert_eq!(Config::default().tls_files(), None);
+        let config = Config::from_toml("tls_cert = \"server.pem\"").unwrap();
+        let err = config.validate().unwrap_err().to_string();
+        assert!(err.contains("tls_key"), "{err}");
+        let config = Config::from_toml("tls_key = \"server.key\"").unwrap();
+        assert!(
+            config
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("tls_cert")
+        );
+        let config = Config::from_toml("tls_client_ca = \"ca.pem\"").unwrap();
+        let err = config.validate().unwrap_err().to_string();
+        assert!(err.contains("tls_client_ca"), "{err}");
+        let config = Config::from_toml(
+            "tls_cert = \"s.pem\"\ntls_key = \"s.key\"\ntls_client_ca = \"ca.pem\"\ntokens_file = \"tokens\"",
+        )
+        .unwrap();
+        config.validate().unwrap();
+        let files = config.tls_files().unwrap();
+        assert_eq!(files.cert, PathBuf::from("s.pem"));
+        assert_eq!(files.client_ca, Some(PathBuf::from("ca.pem")));
+        assert_eq!(config.tokens_file, Some(PathBuf::from("tokens")));
     }
 }

@@ -108,6 +108,18 @@ struct ServeArgs {
     /// Record PlanGrasps calls to rerun: off, save:DIR or connect:ADDR.
     #[arg(long, env = "GRASPD_RERUN")]
     rerun: Option<graspd::inspect::RerunTarget>,
+    /// PEM certificate chain of the listener (with --tls-key: TLS only), or `off`.
+    #[arg(long, env = "GRASPD_TLS_CERT")]
+    tls_cert: Option<String>,
+    /// PEM private key of --tls-cert, or `off`.
+    #[arg(long, env = "GRASPD_TLS_KEY")]
+    tls_key: Option<String>,
+    /// PEM CA of client certificates: mutual TLS, or `off`.
+    #[arg(long, env = "GRASPD_TLS_CLIENT_CA")]
+    tls_client_ca: Option<String>,
+    /// Bearer tokens, one a line, re-read on SIGHUP, or `off` (no token asked for).
+    #[arg(long, env = "GRASPD_TOKENS_FILE")]
+    tokens_file: Option<String>,
 }
 
 #[derive(Debug, Args)]
@@ -121,6 +133,19 @@ struct HealthArgs {
     /// Give up after this many seconds.
     #[arg(long, default_value_t = 3.0)]
     timeout_secs: f64,
+    /// PEM CA that signs the server's certificate (an `https://` address; default: the
+    /// system's roots).
+    #[arg(long, env = "GRASPD_TLS_CA")]
+    tls_ca: Option<PathBuf>,
+    /// PEM client certificate, for a server asking for mutual TLS (with --tls-key).
+    #[arg(long, env = "GRASPD_TLS_CLIENT_CERT", requires = "tls_key")]
+    tls_cert: Option<PathBuf>,
+    /// PEM private key of --tls-cert.
+    #[arg(long, env = "GRASPD_TLS_CLIENT_KEY", requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
+    /// The name the server's certificate must carry, when not the address's host.
+    #[arg(long)]
+    tls_server_name: Option<String>,
 }
 
 impl ServeArgs {
@@ -132,12 +157,14 @@ impl ServeArgs {
         if let Some(listen) = self.listen {
             config.listen = listen;
         }
-        if let Some(store) = self.robot_store {
-            config.robot_store = match store.as_str() {
-                "off" | "" => None,
-                dir => Some(PathBuf::from(dir)),
-            };
+        let path_or_off = |value: String| match value.as_str() {
+            "off" | "" => None,
+            path => Some(PathBuf::from(path)),
+        };
+        macro_rules! path {
+            ($($field:ident),*) => { $(if let Some(value) = self.$field { config.$field = path_or_off(value); })* };
         }
+        path!(robot_store, tls_cert, tls_key, tls_client_ca, tokens_file);
         if let Some(metrics) = self.metrics_listen {
             config.metrics_listen = match metrics.as_str() {
                 "off" | "" => None,
@@ -211,8 +238,12 @@ async fn health(args: HealthArgs) -> anyhow::Result<bool> {
     use tonic_health::pb::health_check_response::ServingStatus;
     use tonic_health::pb::health_client::HealthClient;
     let timeout = Duration::from_secs_f64(args.timeout_secs.max(0.001));
-    let channel = tonic::transport::Endpoint::from_shared(args.address.clone())
-        .with_context(|| format!("--address: `{}` is not a URI", args.address))?
+    let mut endpoint = tonic::transport::Endpoint::from_shared(args.address.clone())
+        .with_context(|| format!("--address: `{}` is not a URI", args.address))?;
+    if let Some(tls) = client_tls(&args)? {
+        endpoint = endpoint.tls_config(tls).context("TLS")?;
+    }
+    let channel = endpoint
         .connect_timeout(timeout)
         .timeout(timeout)
         .connect()
@@ -228,6 +259,39 @@ async fn health(args: HealthArgs) -> anyhow::Result<bool> {
         ServingStatus::try_from(response.into_inner().status).unwrap_or(ServingStatus::Unknown);
     writeln_stdout(status.as_str_name())?;
     Ok(status == ServingStatus::Serving)
+}
+
+/// The client TLS of `graspd health`: for an `https://` address.
+fn client_tls(args: &HealthArgs) -> anyhow::Result<Option<tonic::transport::ClientTlsConfig>> {
+    use tonic::transport::{Certificate, ClientTlsConfig, Identity};
+    let flags = args.tls_ca.is_some() || args.tls_cert.is_some() || args.tls_server_name.is_some();
+    if !args.address.starts_with("https://") {
+        if flags {
+            anyhow::bail!(
+                "--tls-ca, --tls-cert and --tls-server-name need an https:// --address, not `{}`",
+                args.address
+            );
+        }
+        return Ok(None);
+    }
+    let read = |flag: &str, path: &PathBuf| {
+        std::fs::read(path).with_context(|| format!("{flag} {}", path.display()))
+    };
+    let mut tls = ClientTlsConfig::new();
+    tls = match &args.tls_ca {
+        Some(path) => tls.ca_certificate(Certificate::from_pem(read("--tls-ca", path)?)),
+        None => tls.with_native_roots(),
+    };
+    if let (Some(cert), Some(key)) = (&args.tls_cert, &args.tls_key) {
+        tls = tls.identity(Identity::from_pem(
+            read("--tls-cert", cert)?,
+            read("--tls-key", key)?,
+        ));
+    }
+    if let Some(name) = &args.tls_server_name {
+        tls = tls.domain_name(name.clone());
+    }
+    Ok(Some(tls))
 }
 
 fn writeln_stdout(text: &str) -> anyhow::Result<()> {

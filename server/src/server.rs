@@ -1,9 +1,11 @@
 //! Serving: binds the gRPC listener, stacks the call layer, health, reflection and the
-//! `GraspPlanner` service, exports Prometheus metrics, and shuts down gracefully (health turns
+//! `GraspPlanner` service behind TLS and the bearer-token check when configured, exports
+//! Prometheus metrics, reloads the tokens on SIGHUP, and shuts down gracefully (health turns
 //! NOT_SERVING, in-flight calls drain within the grace period).
 
 use std::future::Future;
 use std::net::SocketAddr;
+use std::path::Path;
 use std::sync::Arc;
 
 use anyhow::Context as _;
@@ -12,12 +14,13 @@ use tonic::codec::CompressionEncoding;
 use tonic::transport::Server;
 use tonic::transport::server::TcpIncoming;
 
+use crate::auth::{self, AuthLayer, TokenStore};
 use crate::config::Config;
 use crate::cpu_latency::{self, CpuLatencyRequest};
 use graspd_pipeline::{Pipeline, RobotRegistry, RobotStore};
 
 use crate::inspect::Inspector;
-use crate::learned::{self, ModelRegistry};
+use crate::learned::{self, ModelRegistry, ServedModels};
 use crate::rpc::call::{CallLayer, CallLimits, DURATION_SECONDS};
 use crate::rpc::pb::grasp_planner_server::GraspPlannerServer;
 use crate::rpc::{Planner, pb};
@@ -62,12 +65,40 @@ pub async fn serve_on(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
     config.validate()?;
+    let tls = config
+        .tls_files()
+        .map(|files| files.server_config())
+        .transpose()?;
+    let tokens = config
+        .tokens_file
+        .as_deref()
+        .map(TokenStore::load)
+        .transpose()?
+        .map(Arc::new);
+    // Built now, so a key that is not the certificate's stops the server before models load.
+    let mut builder = Server::builder();
+    if let Some(tls) = tls {
+        builder = builder.tls_config(tls).with_context(|| {
+            let shown = |path: Option<&Path>| {
+                path.map_or_else(|| "(none)".to_owned(), |p| p.display().to_string())
+            };
+            format!(
+                "TLS: cannot serve with tls_cert {}, tls_key {} and tls_client_ca {}",
+                shown(config.tls_cert.as_deref()),
+                shown(config.tls_key.as_deref()),
+                shown(config.tls_client_ca.as_deref()),
+            )
+        })?;
+    }
+
     // Held until the server stops: the kernel ends the request when the device closes.
     let _latency_request = latency_request(&config)?;
     if let Some(addr) = config.metrics_listen {
         install_metrics(addr)?;
     }
-    let (planner, inspector) = planner(&config)?;
+    log_security(&config, tokens.as_deref());
+    let (planner, inspector, reloadable) = planner(&config)?;
+    let _reload = reload_on_hangup(tokens.clone(), reloadable)?;
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<GraspPlannerServer<Planner>>().await;
     let reflection = || {
@@ -99,13 +130,16 @@ pub async fn serve_on(
         // Ignore the error: nobody waits on the grace timer once the server has stopped.
         let _ = drain_tx.send(true);
     };
-    let server = Server::builder()
+    // The call layer is outside the token check, so refused calls are counted and timed like
+    // any other (code UNAUTHENTICATED).
+    let server = builder
         .layer(CallLayer::new(CallLimits {
             concurrency_limit: config.concurrency_limit,
             heavy_concurrency_limit: config.heavy_concurrency_limit,
             request_timeout: config.request_timeout(),
             max_message_bytes: config.max_message_bytes,
         }))
+        .layer(AuthLayer::new(tokens))
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
@@ -134,6 +168,85 @@ pub async fn serve_on(
     Ok(())
 }
 
+/// Logs how the listener is secured, and warns when tokens would travel in plaintext.
+fn log_security(config: &Config, tokens: Option<&TokenStore>) {
+    match (&config.tls_cert, &config.tls_client_ca) {
+        (Some(cert), Some(ca)) => tracing::info!(
+            tls_cert = %cert.display(),
+            tls_client_ca = %ca.display(),
+            "mutual TLS: clients must present a certificate signed by tls_client_ca"
+        ),
+        (Some(cert), None) => tracing::info!(tls_cert = %cert.display(), "TLS on"),
+        (None, _) => tracing::info!("TLS off: the listener speaks plaintext"),
+    }
+    if let Some(store) = tokens {
+        metrics::gauge!(auth::TOKENS).set(store.len() as f64);
+        tracing::info!(
+            tokens = store.len(),
+            tokens_file = %store.path().display(),
+            "bearer tokens required (health and reflection stay open); SIGHUP reloads the file"
+        );
+        if store.is_empty() {
+            tracing::warn!(
+                tokens_file = %store.path().display(),
+                "the token file holds no token: every call but health and reflection is refused"
+            );
+        }
+        if config.tls_cert.is_none() {
+            tracing::warn!(
+                "bearer tokens without TLS travel in plaintext: set tls_cert and tls_key, or \
+                 terminate TLS in front of the server"
+            );
+        }
+    }
+}
+
+/// Aborts the task when dropped: the SIGHUP listener ends with the server.
+struct AbortOnDrop(tokio::task::JoinHandle<()>);
+
+impl Drop for AbortOnDrop {
+    fn drop(&mut self) {
+        self.0.abort();
+    }
+}
+
+/// Listens for SIGHUP from now on (so a SIGHUP never kills the server) and re-reads the token
+/// file on each; a file that cannot be read or parsed leaves the previous tokens in force.
+fn reload_on_hangup(
+    tokens: Option<Arc<TokenStore>>,
+    models: Reloadable,
+) -> anyhow::Result<Option<AbortOnDrop>> {
+    #[cfg(unix)]
+    {
+        let mut hangup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())
+            .context("cannot listen for SIGHUP")?;
+        let task = tokio::spawn(async move {
+            while hangup.recv().await.is_some() {
+                match &tokens {
+                    Some(store) => store.reload_logged(),
+                    None => tracing::info!("SIGHUP: no tokens_file to reload"),
+                }
+                let (served, pipeline) = (Arc::clone(&models.0), models.1.clone());
+                // Loading TorchScript files blocks: off the async workers.
+                let reloaded =
+                    tokio::task::spawn_blocking(move || served.reload_logged(&pipeline)).await;
+                if let Err(err) = reloaded {
+                    tracing::error!(%err, "SIGHUP: the model reload failed");
+                }
+            }
+        });
+        Ok(Some(AbortOnDrop(task)))
+    }
+    #[cfg(not(unix))]
+    {
+        drop((tokens, models));
+        Ok(None)
+    }
+}
+
+/// What SIGHUP reloads the models of: the served models and the pipeline ranking with them.
+type Reloadable = (Arc<ServedModels>, Pipeline);
+
 /// With `low_latency`, the CPU latency request at 0 µs.
 fn latency_request(config: &Config) -> anyhow::Result<Option<CpuLatencyRequest>> {
     let request = config
@@ -151,7 +264,7 @@ fn latency_request(config: &Config) -> anyhow::Result<Option<CpuLatencyRequest>>
 
 /// The service's state: the models (on the configured device), the built-in robots, and the
 /// PlanGrasps pipeline recording through the inspector.
-fn planner(config: &Config) -> anyhow::Result<(Planner, Arc<Inspector>)> {
+fn planner(config: &Config) -> anyhow::Result<(Planner, Arc<Inspector>, Reloadable)> {
     let device = learned::resolve_device(config.device)?;
     learned::set_cpu_threads(config.torch_threads);
     let models = ModelRegistry::load_dir(&config.models_dir, device);
@@ -180,8 +293,14 @@ fn planner(config: &Config) -> anyhow::Result<(Planner, Arc<Inspector>)> {
     tracing::info!(robots = ?robots.names(), robots_dir = %config.robots_dir.display(), "robots loaded");
     let inspector = Arc::new(Inspector::open(&config.rerun)?);
     let pipeline = Pipeline::new(Arc::new(robots), scorers, Arc::clone(&inspector) as _);
-    let planner = Planner::new(Arc::new(models), pipeline, config.limits);
-    Ok((planner, inspector))
+    let served = Arc::new(ServedModels::new(
+        models,
+        config.models_dir.clone(),
+        device,
+        Some(config.grasp_model.clone()).filter(|n| !n.is_empty()),
+    ));
+    let planner = Planner::new(Arc::clone(&served), pipeline.clone(), config.limits);
+    Ok((planner, inspector, (served, pipeline)))
 }
 
 /// Resolves on SIGTERM or SIGINT (Ctrl-C).

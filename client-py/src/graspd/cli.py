@@ -121,6 +121,22 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"server address host:port (default $GRASPD_ADDRESS or {DEFAULT_ADDRESS})",
     )
     parser.add_argument("--timeout", type=float, default=30.0, help="deadline per call, s")
+    security = parser.add_argument_group("security")
+    security.add_argument("--tls", action="store_true",
+                          help="TLS, trusting the system's roots (implied by the --tls-* flags)")
+    security.add_argument("--tls-ca", default=os.environ.get("GRASPD_TLS_CA"), metavar="PEM",
+                          help="CA that signs the server's certificate (default $GRASPD_TLS_CA)")
+    security.add_argument("--tls-cert", default=os.environ.get("GRASPD_TLS_CLIENT_CERT"),
+                          metavar="PEM", help="client certificate for mutual TLS, with --tls-key "
+                          "(default $GRASPD_TLS_CLIENT_CERT)")
+    security.add_argument("--tls-key", default=os.environ.get("GRASPD_TLS_CLIENT_KEY"),
+                          metavar="PEM", help="private key of --tls-cert "
+                          "(default $GRASPD_TLS_CLIENT_KEY)")
+    security.add_argument("--tls-server-name", metavar="NAME",
+                          help="the name the server's certificate carries, when not the host's")
+    security.add_argument("--token", default=os.environ.get("GRASPD_TOKEN"),
+                          help="bearer token (default $GRASPD_TOKEN, which keeps it out of the "
+                          "process list)")
     commands = parser.add_subparsers(dest="command", required=True)
 
     health = commands.add_parser("health", help="the server's health status")
@@ -167,8 +183,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    with Client(args.address, timeout=args.timeout) as client:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if (args.tls_cert is None) != (args.tls_key is None):
+        parser.error("--tls-cert and --tls-key go together")
+    try:
+        client = Client(args.address, timeout=args.timeout, tls=args.tls, tls_ca=args.tls_ca,
+                        tls_cert=args.tls_cert, tls_key=args.tls_key,
+                        tls_server_name=args.tls_server_name, token=args.token or None)
+    except (OSError, ValueError) as error:
+        sys.stderr.write(f"graspctl: {error}\n")
+        return 2
+    with client:
         try:
             return int(args.run(client, args))
         except GraspdError as error:

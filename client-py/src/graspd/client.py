@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import os
 import queue
 import random
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from types import TracebackType
-from typing import TypedDict, TypeVar
+from typing import TypeAlias, TypedDict, TypeVar
 
 import grpc
 import numpy as np
@@ -31,6 +33,7 @@ __all__ = [
     "IkResult",
     "JointInfo",
     "ModelInfo",
+    "Pem",
     "PlanResult",
     "PolicySession",
     "RobotInfo",
@@ -50,6 +53,79 @@ _REFLECTION_INFO = "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionIn
 
 _Request = TypeVar("_Request", bound=Message)
 _Response = TypeVar("_Response", bound=Message)
+_T = TypeVar("_T")
+_U = TypeVar("_U")
+
+Pem: TypeAlias = str | os.PathLike[str] | bytes
+"""A PEM file: its path, or its contents as bytes."""
+
+
+def _pem(source: Pem | None) -> bytes | None:
+    if source is None or isinstance(source, bytes):
+        return source
+    return Path(source).read_bytes()
+
+
+@dataclass(frozen=True)
+class _CallDetails(grpc.ClientCallDetails):
+    method: str
+    timeout: float | None
+    metadata: tuple[tuple[str, str | bytes], ...] | None
+    credentials: grpc.CallCredentials | None
+    wait_for_ready: bool | None
+    compression: grpc.Compression | None
+
+
+def _with_token(details: grpc.ClientCallDetails, header: str) -> grpc.ClientCallDetails:
+    return _CallDetails(
+        method=details.method, timeout=details.timeout,
+        metadata=(*(details.metadata or ()), ("authorization", header)),
+        credentials=details.credentials, wait_for_ready=details.wait_for_ready,
+        compression=details.compression,
+    )
+
+
+class _BearerToken(
+    grpc.UnaryUnaryClientInterceptor, grpc.UnaryStreamClientInterceptor,
+    grpc.StreamUnaryClientInterceptor, grpc.StreamStreamClientInterceptor,
+):
+    """Adds ``authorization: Bearer <token>`` to every call of a channel (gRPC's own call
+    credentials need a TLS channel)."""
+
+    def __init__(self, token: str) -> None:
+        self._header = f"Bearer {token}"
+
+    def intercept_unary_unary(
+        self,
+        continuation: Callable[[grpc.ClientCallDetails, _T], grpc._CallFuture[_U]],
+        client_call_details: grpc.ClientCallDetails,
+        request: _T,
+    ) -> grpc._CallFuture[_U]:
+        return continuation(_with_token(client_call_details, self._header), request)
+
+    def intercept_unary_stream(
+        self,
+        continuation: Callable[[grpc.ClientCallDetails, _T], grpc._CallIterator[_U]],
+        client_call_details: grpc.ClientCallDetails,
+        request: _T,
+    ) -> grpc._CallIterator[_U]:
+        return continuation(_with_token(client_call_details, self._header), request)
+
+    def intercept_stream_unary(
+        self,
+        continuation: Callable[[grpc.ClientCallDetails, Iterator[_T]], grpc._CallFuture[_U]],
+        client_call_details: grpc.ClientCallDetails,
+        request_iterator: Iterator[_T],
+    ) -> grpc._CallFuture[_U]:
+        return continuation(_with_token(client_call_details, self._header), request_iterator)
+
+    def intercept_stream_stream(
+        self,
+        continuation: Callable[[grpc.ClientCallDetails, Iterator[_T]], grpc._CallIterator[_U]],
+        client_call_details: grpc.ClientCallDetails,
+        request_iterator: Iterator[_T],
+    ) -> grpc._CallIterator[_U]:
+        return continuation(_with_token(client_call_details, self._header), request_iterator)
 
 
 @dataclass(frozen=True)
@@ -323,6 +399,12 @@ class ClientOptions(TypedDict, total=False):
     max_message_bytes: int
     channel: grpc.Channel | None
     busy_retries: int
+    tls: bool
+    tls_ca: Pem | None
+    tls_cert: Pem | None
+    tls_key: Pem | None
+    tls_server_name: str | None
+    token: str | None
 
 
 class PolicySession:
@@ -392,6 +474,13 @@ class Client:
     "server busy", its admission limits) is sent again, after 50 ms, 100 ms, … (at most 1 s)
     with jitter; 0 (the default) hands the refusal to the caller at once. Other refusals, such
     as a request past a size limit, are never retried.
+
+    Security: ``tls_ca`` (the CA that signs the server's certificate), ``tls_cert`` with
+    ``tls_key`` (a client certificate, for a server asking for mutual TLS) and ``tls=True`` (the
+    system's roots) make the connection TLS; each PEM is a path or its bytes.
+    ``tls_server_name`` is the name the server's certificate must carry when it is not the
+    address's host. ``token`` is sent as ``authorization: Bearer <token>`` on every call (in
+    plaintext without TLS).
     """
 
     def __init__(
@@ -402,19 +491,48 @@ class Client:
         max_message_bytes: int = _MAX_MESSAGE_BYTES,
         channel: grpc.Channel | None = None,
         busy_retries: int = 0,
+        tls: bool = False,
+        tls_ca: Pem | None = None,
+        tls_cert: Pem | None = None,
+        tls_key: Pem | None = None,
+        tls_server_name: str | None = None,
+        token: str | None = None,
     ) -> None:
         if busy_retries < 0:
             raise ValueError(f"busy_retries: expected >= 0, got {busy_retries}")
+        if (tls_cert is None) != (tls_key is None):
+            raise ValueError("tls_cert and tls_key: give both (a client certificate) or neither")
+        if token is not None and (not token or any(c.isspace() for c in token)
+                                  or not token.isascii()):
+            raise ValueError("token: expected visible ASCII characters without spaces")
+        secure = tls or tls_ca is not None or tls_cert is not None or tls_server_name is not None
+        if channel is not None and secure:
+            raise ValueError("tls options and channel: configure TLS on the channel given")
         self.address = address
         self.timeout = timeout
         self.busy_retries = busy_retries
-        self._channel = channel or grpc.insecure_channel(
-            address,
-            options=[
-                ("grpc.max_send_message_length", max_message_bytes),
-                ("grpc.max_receive_message_length", max_message_bytes),
-            ],
-        )
+        options: list[tuple[str, str | int]] = [
+            ("grpc.max_send_message_length", max_message_bytes),
+            ("grpc.max_receive_message_length", max_message_bytes),
+        ]
+        if channel is None and secure:
+            credentials = grpc.ssl_channel_credentials(
+                root_certificates=_pem(tls_ca), private_key=_pem(tls_key),
+                certificate_chain=_pem(tls_cert),
+            )
+            if token is not None:
+                credentials = grpc.composite_channel_credentials(
+                    credentials, grpc.access_token_call_credentials(token))
+            if tls_server_name is not None:
+                options.append(("grpc.ssl_target_name_override", tls_server_name))
+            channel = grpc.secure_channel(address, credentials, options=options)
+        elif channel is None:
+            channel = grpc.insecure_channel(address, options=options)
+            if token is not None:
+                channel = grpc.intercept_channel(channel, _BearerToken(token))
+        elif token is not None:
+            channel = grpc.intercept_channel(channel, _BearerToken(token))
+        self._channel = channel
         self.stub = service_pb2_grpc.GraspPlannerStub(self._channel)
         self._health_check = self._channel.unary_unary(
             _HEALTH_CHECK,

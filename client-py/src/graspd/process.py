@@ -40,7 +40,9 @@ class ServerProcess:
     """A ``graspd serve`` child process; use as a context manager.
 
     Extra flags go in ``args`` (e.g. ``["--concurrency-limit", "2"]``); stderr is kept in
-    ``log_path`` for post-mortems.
+    ``log_path`` for post-mortems. ``client_options`` are the :class:`graspd.Client` options
+    the start-up health check and :meth:`client` use (``tls_ca``, ``token``, … for a server
+    started with TLS or tokens).
     """
 
     def __init__(
@@ -52,6 +54,7 @@ class ServerProcess:
         models_dir: Path | None = None,
         robots_dir: Path | None = None,
         startup_timeout: float = 60.0,
+        client_options: ClientOptions | None = None,
     ) -> None:
         self.binary = binary or default_binary()
         self.port = free_port()
@@ -64,6 +67,7 @@ class ServerProcess:
         tmp = Path(os.environ.get("TMPDIR", "/tmp"))
         self.log_path = log_path or tmp / f"graspd-{self.port}.log"
         self.startup_timeout = startup_timeout
+        self.client_options: ClientOptions = client_options or {}
         self.process: subprocess.Popen[bytes] | None = None
 
     def start(self) -> ServerProcess:
@@ -82,7 +86,7 @@ class ServerProcess:
         self.process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env)
         log.close()
         deadline = time.monotonic() + self.startup_timeout
-        with Client(self.address) as client:
+        with Client(self.address, **self.client_options) as client:
             while True:
                 if self.process.poll() is not None:
                     raise RuntimeError(f"graspd exited with {self.process.returncode}; log:\n"
@@ -99,8 +103,15 @@ class ServerProcess:
         return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
 
     def client(self, **options: Unpack[ClientOptions]) -> Client:
-        """A client of this server; ``options`` are :class:`graspd.Client`'s (``timeout``, …)."""
-        return Client(self.address, **options)
+        """A client of this server; ``options`` are :class:`graspd.Client`'s (``timeout``, …),
+        over the ``client_options`` the server was started with."""
+        merged: ClientOptions = {**self.client_options, **options}
+        return Client(self.address, **merged)
+
+    def hangup(self) -> None:
+        """Sends SIGHUP: the server re-reads its token file and reloads its models."""
+        if self.process and self.process.poll() is None:
+            self.process.send_signal(signal.SIGHUP)
 
     def terminate(self) -> None:
         """Sends SIGTERM (graceful shutdown) without waiting."""

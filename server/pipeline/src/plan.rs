@@ -152,7 +152,8 @@ struct Call {
 #[derive(Clone)]
 pub struct Pipeline {
     robots: Arc<RobotRegistry>,
-    scorers: Scorers,
+    /// Replaced whole when the models are reloaded; a call keeps the ones it started with.
+    scorers: Arc<std::sync::RwLock<Arc<Scorers>>>,
     observer: Arc<dyn Observer>,
 }
 
@@ -160,7 +161,7 @@ impl std::fmt::Debug for Pipeline {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Pipeline")
             .field("robots", &self.robots)
-            .field("scorers", &self.scorers)
+            .field("scorers", &self.scorers())
             .field("observed", &self.observer.is_on())
             .finish()
     }
@@ -172,15 +173,28 @@ impl Pipeline {
     pub fn new(robots: Arc<RobotRegistry>, scorers: Scorers, observer: Arc<dyn Observer>) -> Self {
         Self {
             robots,
-            scorers,
+            scorers: Arc::new(std::sync::RwLock::new(Arc::new(scorers))),
             observer,
         }
     }
 
-    /// The learned scorers it ranks with.
+    /// The learned scorers it ranks with now.
     #[must_use]
-    pub fn scorers(&self) -> &Scorers {
-        &self.scorers
+    pub fn scorers(&self) -> Arc<Scorers> {
+        Arc::clone(
+            &self
+                .scorers
+                .read()
+                .unwrap_or_else(std::sync::PoisonError::into_inner),
+        )
+    }
+
+    /// Ranks with `scorers` from the next call on (every clone of this pipeline too).
+    pub fn set_scorers(&self, scorers: Scorers) {
+        *self
+            .scorers
+            .write()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = Arc::new(scorers);
     }
 
     /// The robots it plans for.
@@ -208,7 +222,7 @@ impl Pipeline {
             // Without the camera pose "up" is unknown: take the dominant plane at any tilt.
             perception.plane_max_tilt = std::f32::consts::FRAC_PI_2;
         }
-        let scorer = self.scorers.pick(request.grasp_model.as_deref())?;
+        let scorer = self.scorers().pick(request.grasp_model.as_deref())?;
         let params = request
             .grasp
             .resolve(request.workspace, request.seed, scorer.is_some())?;

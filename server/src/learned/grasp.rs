@@ -123,6 +123,7 @@ mod tests {
         let scorer = GraspModel(Arc::new(LoadedModel {
             manifest,
             manifest_text,
+            manifest_path: dir().join("nan.toml"),
             model,
         }));
         let err = scorer.score(&vec![1.0; FEATURE_LEN], 1).unwrap_err();

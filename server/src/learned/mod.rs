@@ -6,11 +6,13 @@ pub mod grasp;
 mod manifest;
 pub mod model;
 pub mod policy;
+pub mod served;
 
 pub use grasp::GraspModel;
 pub use manifest::{Manifest, ModelKind};
 pub use model::{LoadedModel, ModelRegistry, RefusedModel, TorchModel};
 pub use policy::Actions;
+pub use served::{Reload, ServedModels};
 
 use std::cell::Cell;
 use std::sync::atomic::{AtomicI32, Ordering};

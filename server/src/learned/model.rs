@@ -104,6 +104,8 @@ pub struct LoadedModel {
     pub manifest: Manifest,
     /// The manifest's text, as ListModels returns it.
     pub manifest_text: String,
+    /// The manifest's file.
+    pub manifest_path: PathBuf,
     /// The module.
     pub model: TorchModel,
 }
@@ -194,8 +196,16 @@ impl ModelRegistry {
         Ok(LoadedModel {
             manifest,
             manifest_text,
+            manifest_path: path.to_owned(),
             model,
         })
+    }
+
+    /// Serves `model` (loaded earlier) under its name, unless the name is taken.
+    pub(super) fn keep(&mut self, model: Arc<LoadedModel>) {
+        self.models
+            .entry(model.manifest.name.clone())
+            .or_insert(model);
     }
 
     /// The models found and not loaded, with why.

@@ -17,7 +17,7 @@ use tonic::{Request, Response, Status, Streaming};
 
 use graspd_pipeline::{Pipeline, RobotRegistry};
 
-use crate::learned::{self, ModelKind, ModelRegistry};
+use crate::learned::{self, ModelKind, ServedModels};
 use crate::limits::Limits;
 
 /// The generated protobuf and gRPC code of package `graspd.v1`.
@@ -40,7 +40,7 @@ pub use status::{ApiError, invalid};
 /// What every handler shares: the loaded models and the PlanGrasps pipeline with its robots.
 #[derive(Debug)]
 pub struct Planner {
-    models: Arc<ModelRegistry>,
+    models: Arc<ServedModels>,
     pipeline: Pipeline,
     limits: Limits,
 }
@@ -48,7 +48,7 @@ pub struct Planner {
 impl Planner {
     /// A planner serving these models, planning grasps through `pipeline`, refusing calls past
     /// `limits`.
-    pub fn new(models: Arc<ModelRegistry>, pipeline: Pipeline, limits: Limits) -> Self {
+    pub fn new(models: Arc<ServedModels>, pipeline: Pipeline, limits: Limits) -> Self {
         Self {
             models,
             pipeline,
@@ -117,7 +117,7 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
         request: Request<pb::StepPolicyRequest>,
     ) -> Result<Response<pb::StepPolicyResponse>, Status> {
         Ok(Response::new(policy::step_policy(
-            &self.models,
+            &self.models.current(),
             request.get_ref(),
         )?))
     }
@@ -129,7 +129,7 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
         request: Request<Streaming<pb::PolicyStreamRequest>>,
     ) -> Result<Response<Self::StreamPolicyStream>, Status> {
         Ok(Response::new(policy::PolicySession::new(
-            Arc::clone(&self.models),
+            self.models.current(),
             request.into_inner(),
         )))
     }
@@ -138,8 +138,9 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
         &self,
         _request: Request<pb::ListModelsRequest>,
     ) -> Result<Response<pb::ListModelsResponse>, Status> {
-        let models = self
-            .models
+        let registry = self.models.current();
+        let default_grasp_model = self.pipeline.scorers().default_name().map(str::to_owned);
+        let models = registry
             .iter()
             .map(|loaded| {
                 let manifest = &loaded.manifest;
@@ -158,12 +159,11 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
                     manifest: loaded.manifest_text.clone(),
                     feature_spec: manifest.feature_spec.clone(),
                     is_default: manifest.kind == ModelKind::GraspQuality
-                        && self.pipeline.scorers().default_name() == Some(&manifest.name),
+                        && default_grasp_model.as_deref() == Some(&manifest.name),
                 }
             })
             .collect();
-        let refused = self
-            .models
+        let refused = registry
             .refused()
             .iter()
             .map(|r| pb::RefusedModel {
