@@ -13,7 +13,7 @@ export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export GRASPD_BIN ?= $(CURDIR)/target/debug/graspd
 CARGO ?= cargo
 
-.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik bench-plan bench-plan-instructions bench-rpc bench-policy train-policy grasp-data train-grasp-model clean
+.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik bench-plan bench-plan-instructions bench-rpc bench-policy bench-load train-policy grasp-data train-grasp-model clean deploy-up deploy-down deploy-test deploy-validate
 
 help:
 	@echo "make demo     start a server, query it, stop it"
@@ -24,6 +24,10 @@ help:
 	@echo "make grasp-data    grasp-success labels from physics (training objects), resumable"
 	@echo "make train-grasp-model  grasp-data, server features, a grasp-quality model in models/"
 	@echo "make bench    benchmarks (bench-ik: IK protocol, bench-plan: PlanGrasps latency)"
+	@echo "make deploy-up     compose: 3 replicas behind HAProxy + Prometheus on 127.0.0.1 (deploy-down stops it)"
+	@echo "make deploy-test   compose from nothing: balancing, shared robots, kill and rolling restart under load"
+	@echo "make deploy-validate  Kubernetes manifests (offline schemas), compose and balancer checks"
+	@echo "make bench-load    open-loop load (SolveIK, StepPolicy, PlanGrasps) on a loopback server"
 
 $(STAMP): client-py/requirements.txt client-py/pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -60,7 +64,7 @@ test-rust: build $(TESTDATA)/affine.pt
 test-python: build lint $(TESTDATA)/affine.pt
 	$(PY) -m pytest client-py/tests tests
 
-lint: $(STAMP)
+lint: $(STAMP) deploy-validate
 	$(VENV)/bin/ruff check client-py tests
 	$(VENV)/bin/mypy --strict --config-file client-py/pyproject.toml client-py/src
 	$(VENV)/bin/hadolint Dockerfile
@@ -98,6 +102,27 @@ bench-rpc: $(STAMP) $(TESTDATA)/affine.pt
 	$(CARGO) bench -p graspd --bench rpc
 	$(call low_latency,$(CARGO) bench -p graspd --bench rpc --)
 
+# Open-loop load (PROTOCOLS §5) on a release server on loopback, one RPC at a time: SolveIK (one
+# target a call) and StepPolicy (one observation) in steps up to 20000 calls/s, PlanGrasps on
+# full D435 frames in steps up to 12 calls/s. A table and one JSON row per (RPC, step) each.
+LOAD_PORT ?= 50071
+LOAD_DURATION ?= 10
+LOAD = target/release/graspd-load --target 127.0.0.1:$(LOAD_PORT) --server-pid $$server
+bench-load: release
+	@target/release/graspd serve --listen 127.0.0.1:$(LOAD_PORT) --metrics-listen off \
+	  --models-dir models --robots-dir robots --log-level warn & server=$$!; \
+	trap 'kill $$server; wait $$server || true' EXIT; \
+	for _ in $$(seq 120); do \
+	  target/release/graspd health --address http://127.0.0.1:$(LOAD_PORT) >/dev/null 2>&1 && break; \
+	  sleep 0.5; \
+	done; \
+	$(LOAD) --mix ik=1 --rate-start 1000 --ramp 2 --steps 5000,10000,15000,20000 \
+	  --duration $(LOAD_DURATION); \
+	$(LOAD) --mix policy=1 --rate-start 1000 --ramp 2 --steps 5000,10000,15000,20000 \
+	  --duration $(LOAD_DURATION); \
+	$(LOAD) --mix plan=1 --steps 2,4,6,8,10,12 --duration $(LOAD_DURATION) --settle 3 \
+	  --max-in-flight 64 --timeout 5
+
 # Retrain the shipped GraspLift policy from scratch (SAC, ~5 min on 2 cores) and export it.
 train-policy: $(STAMP)
 	$(PY) -m graspd.rl.train --run runs/grasp_lift --export models
@@ -127,6 +152,25 @@ train-grasp-model: release
 	  --data runs/grasp_data --workers 2
 	$(PY) -m graspd.train grasp-model --data runs/grasp_data --out models \
 	  --name grasp_quality --tensorboard runs/grasp_model/tb
+
+# The compose deployment (deploy/compose.yaml, deploy/README.md). Without a Docker engine,
+# deploy/podman-setup.sh first installs podman and makes the base images; the graspd image then
+# takes this release build (Dockerfile target runtime-prebuilt). VOLUMES=1 deploy-down also
+# removes the robot store and Prometheus' data.
+deploy-up: release
+	deploy/compose.sh up
+
+deploy-down:
+	deploy/compose.sh down $(if $(VOLUMES),-v)
+
+deploy-test: release $(STAMP)
+	PYTHON=$(CURDIR)/$(PY) deploy/deploy-test.sh
+
+# Offline: the Kubernetes manifests against the schemas kubernetes-validate ships, and the
+# deployment's own rules (deploy/validate.py); the balancer and Prometheus Dockerfiles.
+deploy-validate: $(STAMP)
+	$(PY) deploy/validate.py
+	$(VENV)/bin/hadolint deploy/haproxy/Dockerfile deploy/prometheus/Dockerfile
 
 clean:
 	$(CARGO) clean
