@@ -104,9 +104,10 @@ bench-rpc: $(STAMP) $(TESTDATA)/affine.pt
 
 # Open-loop load (PROTOCOLS §5) on a release server on loopback, one RPC at a time: SolveIK (one
 # target a call) and StepPolicy (one observation) in steps up to 20000 calls/s, PlanGrasps on
-# full D435 frames in steps up to 12 calls/s. A table and one JSON row per (RPC, step) each.
+# full D435 frames in steps from 4 to 12 calls/s. A table and one JSON row per (RPC, step) each.
 LOAD_PORT ?= 50071
 LOAD_DURATION ?= 10
+LOAD_PLAN_DURATION ?= 20
 LOAD = target/release/graspd-load --target 127.0.0.1:$(LOAD_PORT) --server-pid $$server
 bench-load: release
 	@target/release/graspd serve --listen 127.0.0.1:$(LOAD_PORT) --metrics-listen off \
@@ -120,7 +121,7 @@ bench-load: release
 	  --duration $(LOAD_DURATION); \
 	$(LOAD) --mix policy=1 --rate-start 1000 --ramp 2 --steps 5000,10000,15000,20000 \
 	  --duration $(LOAD_DURATION); \
-	$(LOAD) --mix plan=1 --steps 2,4,6,8,10,12 --duration $(LOAD_DURATION) --settle 3 \
+	$(LOAD) --mix plan=1 --steps 4,6,8,10,12 --duration $(LOAD_PLAN_DURATION) --settle 3 \
 	  --max-in-flight 64 --timeout 5
 
 # Retrain the shipped GraspLift policy from scratch (SAC, ~5 min on 2 cores) and export it.

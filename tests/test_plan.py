@@ -194,9 +194,9 @@ def test_bad_input_names_the_field(client: Client, frame: DepthFrame) -> None:
                                  rotation=geometry_pb2.Quaternion(w=0.5))
     err = _raw(client, grasps_pb2.PlanGraspsRequest(point_cloud=cloud, world_from_camera=bad_pose))
     assert err.details().startswith("world_from_camera.rotation:")
-    err = _raw(client, grasps_pb2.PlanGraspsRequest(point_cloud=cloud,
+    err = _raw(client, grasps_pb2.PlanGraspsRequest(point_cloud=cloud, grasp_model="nope",
                                                     ranking=grasps_pb2.RANKING_LEARNED))
-    assert err.code() == grpc.StatusCode.FAILED_PRECONDITION
+    assert err.code() == grpc.StatusCode.NOT_FOUND and err.details().startswith("grasp_model:")
     with pytest.raises(GraspdError) as unknown:
         client.plan_grasps(**_depth_kwargs(frame), robot="nope")
     assert unknown.value.code == grpc.StatusCode.NOT_FOUND
