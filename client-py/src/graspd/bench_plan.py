@@ -114,6 +114,10 @@ def main(argv: list[str] | None = None) -> int:
                              "is loaded)")
     parser.add_argument("--models-dir", type=Path, default=None,
                         help="the server's models folder (default: models/)")
+    parser.add_argument("--front-samples", type=int, default=2000,
+                        help="with a grasp model: one more learned row on the depth frame with "
+                             "this candidate draw, so that the model scores a full front of "
+                             f"{LEARNED_FRONT} (0: no such row)")
     args = parser.parse_args(argv)
     rankings = [r for r in args.rankings.split(",") if r]
 
@@ -151,6 +155,18 @@ def main(argv: list[str] | None = None) -> int:
                     row["grasp_model"] = grasp_models[0]
                     row["scored_candidates"] = scored
                 rows.append(row)
+        if "learned" in rankings and args.front_samples:
+            kwargs = {**forms["depth"], "world_from_camera": frame.world_from_camera,
+                      "workspace": WORKSPACE, "max_grasps": 10, "seed": args.seed,
+                      "ranking": "learned", "num_samples": args.front_samples}
+            latencies, stages, scored = _measure(client, kwargs, args.calls, args.warmup)
+            rows.append({"protocol": "plan", "planner": "graspd", "ranking": "learned",
+                         "input": "depth", "points": int(frame.depth_mm.size),
+                         "num_samples": args.front_samples, "calls": args.calls,
+                         "p50_ms": round(_percentile(latencies, 50), 3),
+                         "p99_ms": round(_percentile(latencies, 99), 3), "stages": stages,
+                         "low_latency": args.low_latency, "grasp_model": grasp_models[0],
+                         "scored_candidates": scored})
     gpd = _gpd_row(points, args.gpd_calls)
     if gpd:
         rows.append(gpd)
