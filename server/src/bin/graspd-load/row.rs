@@ -73,6 +73,11 @@ pub struct Row {
     pub mean_ms: Option<f64>,
     /// Failed calls by error class.
     pub errors: BTreeMap<&'static str, u64>,
+    /// How fast calls answered with an error came back (the server's refusals), from their due
+    /// time: median and 99th percentile, milliseconds.
+    pub error_p50_ms: Option<f64>,
+    /// 99th percentile of the same.
+    pub error_p99_ms: Option<f64>,
     /// HTTP/2 connections.
     pub connections: usize,
     /// The in-flight cap.
@@ -156,6 +161,8 @@ pub fn rows(reports: &[PhaseReport], facts: &RunFacts, sent_rpcs: &[Rpc]) -> Vec
                 max_ms: tally.max_ms(),
                 mean_ms: tally.mean_ms().map(|m| round(m, 3)),
                 errors: tally.errors().clone(),
+                error_p50_ms: tally.error_quantile_ms(0.5),
+                error_p99_ms: tally.error_quantile_ms(0.99),
                 connections: facts.connections,
                 in_flight_cap: facts.in_flight_cap,
                 client_threads: facts.client_threads,

@@ -1,5 +1,6 @@
 //! One tally of calls: an HDR histogram of successful calls' latencies (microseconds, from each
-//! call's scheduled send time) and counts of successes and of errors by class. Tallies kept apart
+//! call's scheduled send time), one of the calls the server answered with an error (how fast a
+//! refusal comes back), and counts of successes and of errors by class. Tallies kept apart
 //! (one per connection) merge into exactly the tally one histogram of every value would give.
 
 use std::collections::BTreeMap;
@@ -18,6 +19,8 @@ const SIGNIFICANT_DIGITS: u8 = 3;
 #[derive(Debug, Clone)]
 pub struct Tally {
     latency_us: Histogram<u64>,
+    /// Latencies of calls answered with an error status (not those never sent or unfinished).
+    error_latency_us: Histogram<u64>,
     ok: u64,
     errors: BTreeMap<&'static str, u64>,
     last_done: Option<Instant>,
@@ -36,6 +39,7 @@ impl Tally {
     pub fn new() -> Result<Self, hdrhistogram::CreationError> {
         Ok(Self {
             latency_us: Histogram::new_with_bounds(1, HIGHEST_US, SIGNIFICANT_DIGITS)?,
+            error_latency_us: Histogram::new_with_bounds(1, HIGHEST_US, SIGNIFICANT_DIGITS)?,
             ok: 0,
             errors: BTreeMap::new(),
             last_done: None,
@@ -49,7 +53,10 @@ impl Tally {
                 self.ok += 1;
                 self.latency_us.saturating_record(micros(latency));
             }
-            Some(class) => self.add_errors(class, 1),
+            Some(class) => {
+                self.add_errors(class, 1);
+                self.error_latency_us.saturating_record(micros(latency));
+            }
         }
         self.last_done = Some(self.last_done.map_or(done, |last| last.max(done)));
     }
@@ -71,6 +78,7 @@ impl Tally {
     /// Adds `other`'s calls to this tally.
     pub fn merge(&mut self, other: &Self) -> Result<(), hdrhistogram::AdditionError> {
         self.latency_us.add(&other.latency_us)?;
+        self.error_latency_us.add(&other.error_latency_us)?;
         self.ok += other.ok;
         for (&class, &n) in &other.errors {
             self.add_errors(class, n);
@@ -115,6 +123,13 @@ impl Tally {
     /// The slowest successful call, milliseconds.
     pub fn max_ms(&self) -> Option<f64> {
         (self.ok > 0).then(|| self.latency_us.max() as f64 / 1000.0)
+    }
+
+    /// The latency at quantile `q` of the calls answered with an error, milliseconds (`None`
+    /// without any).
+    pub fn error_quantile_ms(&self, q: f64) -> Option<f64> {
+        (!self.error_latency_us.is_empty())
+            .then(|| self.error_latency_us.value_at_quantile(q) as f64 / 1000.0)
     }
 
     /// The mean latency of successful calls, milliseconds.
@@ -165,6 +180,12 @@ mod tests {
         assert_eq!(merged.calls(), single.calls());
         assert_eq!(merged.last_done(), single.last_done());
         assert_eq!(merged.max_ms(), single.max_ms());
+        // Refusals have a histogram of their own, merged the same way.
+        for q in [0.5, 0.99] {
+            assert_eq!(merged.error_quantile_ms(q), single.error_quantile_ms(q));
+        }
+        assert!(merged.error_quantile_ms(0.5).is_some());
+        assert!(Tally::new().unwrap().error_quantile_ms(0.5).is_none());
     }
 
     #[test]
