@@ -36,7 +36,7 @@ import os
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,6 +54,7 @@ from graspd.train.grasp_data import (
     SceneShard,
     load_shard,
     plan_seed,
+    server_client,
 )
 
 __all__ = [
@@ -322,20 +323,6 @@ def _progress(message: str) -> None:
     print(f"[graspd-features] {message}", file=sys.stderr, flush=True)
 
 
-@contextlib.contextmanager
-def _client(address: str | None) -> Iterator[Any]:
-    """A client of ``address``, or of a server of its own when ``address`` is None."""
-    from graspd.client import Client
-    from graspd.process import ServerProcess
-
-    if address is not None:
-        with Client(address, timeout=120.0, busy_retries=20) as client:
-            yield client
-        return
-    with ServerProcess() as server, server.client(timeout=120.0, busy_retries=20) as client:
-        yield client
-
-
 def _scene_index(path: Path) -> int:
     return int(path.stem.removeprefix("scene_"))
 
@@ -392,7 +379,7 @@ def extract(folder: Path, *, address: str | None = None, client: Any = None, wor
 
         with contextlib.ExitStack() as stack:
             if client is None:
-                client = stack.enter_context(_client(address))
+                client = stack.enter_context(server_client(address))
             if workers <= 1:
                 for path, digest in todo:
                     one(client, path, digest)

@@ -76,6 +76,7 @@ __all__ = [
     "main",
     "plan_seed",
     "save_shard",
+    "server_client",
     "shard_path",
     "summarise_folder",
     "training_specs",
@@ -514,8 +515,9 @@ def _progress(message: str) -> None:
 
 
 @contextlib.contextmanager
-def _client(address: str | None) -> Iterator[Any]:
-    """A client of ``address``, or of a server of its own when ``address`` is None."""
+def server_client(address: str | None) -> Iterator[Any]:
+    """A client of ``address``, or of a server of its own when ``address`` is None; it retries
+    while the server is busy (several workers share one server)."""
     from graspd.client import Client
     from graspd.process import ServerProcess
 
@@ -542,7 +544,7 @@ def _worker(address: str | None, config_json: dict[str, Any], out: str,
     config = GraspDataConfig.from_json(config_json)
     specs = training_specs(config.seed, hard_count=config.hard_count)
     try:
-        with _client(address) as client:
+        with server_client(address) as client:
             while (index := tasks.get()) is not None:
                 try:
                     results.put(_one(client, config, Path(out), index, specs))
@@ -590,7 +592,7 @@ def generate(config: GraspDataConfig, out: Path, scenes: int, *, workers: int = 
 
     if todo and workers <= 1:
         specs = training_specs(config.seed, hard_count=config.hard_count)
-        with _client(address) as client:
+        with server_client(address) as client:
             for index in todo:
                 record(_one(client, config, out, index, specs))
     elif todo:
