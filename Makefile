@@ -13,7 +13,7 @@ export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export GRASPD_BIN ?= $(CURDIR)/target/debug/graspd
 CARGO ?= cargo
 
-.PHONY: help venv build release proto demo test test-rust test-python lint fmt bench bench-ik bench-plan bench-plan-instructions bench-rpc bench-policy bench-load train-policy grasp-data train-grasp-model clean deploy-up deploy-down deploy-test deploy-validate
+.PHONY: help venv build release proto demo test test-rust test-python lint fmt fuzz bench bench-ik bench-plan bench-plan-instructions bench-rpc bench-policy bench-load train-policy grasp-data train-grasp-model clean deploy-up deploy-down deploy-test deploy-validate
 
 help:
 	@echo "make demo     start a server, query it, stop it"
@@ -24,6 +24,7 @@ help:
 	@echo "make grasp-data    grasp-success labels from physics (training objects), resumable"
 	@echo "make train-grasp-model  grasp-data, server features, a grasp-quality model in models/"
 	@echo "make bench    benchmarks (bench-ik: IK protocol, bench-plan: PlanGrasps latency)"
+	@echo "make fuzz     every fuzz target under libFuzzer, FUZZ_SECONDS each (nightly; else the corpus test)"
 	@echo "make deploy-up     compose: 3 replicas behind HAProxy + Prometheus on 127.0.0.1 (deploy-down stops it)"
 	@echo "make deploy-test   compose from nothing: balancing, shared robots, kill and rolling restart under load"
 	@echo "make deploy-validate  Kubernetes manifests (offline schemas), compose and balancer checks"
@@ -72,6 +73,43 @@ lint: $(STAMP) deploy-validate
 fmt: $(STAMP)
 	$(CARGO) fmt --all
 	$(VENV)/bin/ruff check --fix client-py tests
+
+# Fuzzing: the targets of fuzz/ (harnesses in server/fuzzing) under libFuzzer, FUZZ_SECONDS each,
+# with an RSS limit and a per-input timeout; new inputs go to fuzz/target/corpus (the committed
+# fuzz/corpus seeds it and stays as it is), crashes to fuzz/artifacts/<target>/, logs to
+# fuzz/target/logs/. Ends with each target's executions, exec/s and peak RSS, and fails if any
+# target crashed. cargo-fuzz needs a nightly toolchain: without one, the stable corpus test runs
+# instead (what `make test` and CI run of the fuzzing).
+FUZZ_SECONDS ?= 60
+FUZZ_TARGETS ?= urdf perception sampler ik rpc_requests
+FUZZ_SANITIZER ?= none
+FUZZ_RSS_MB ?= 2048
+FUZZ_TIMEOUT ?= 10
+fuzz: $(STAMP)
+	@if ! rustup run nightly rustc --version >/dev/null 2>&1; then \
+	  echo "make fuzz: no nightly toolchain, which cargo-fuzz needs; running the stable corpus"; \
+	  echo "test instead (every target over fuzz/corpus and seeded mutations of it)"; \
+	  $(CARGO) test -p graspd-fuzzing --test corpus; exit 0; \
+	fi; \
+	command -v cargo-fuzz >/dev/null || $(CARGO) install cargo-fuzz --locked; \
+	mkdir -p fuzz/target/logs; failed=""; summary=""; \
+	for t in $(FUZZ_TARGETS); do \
+	  features=""; if [ $$t = rpc_requests ]; then features="--features rpc"; fi; \
+	  mkdir -p fuzz/target/corpus/$$t; \
+	  echo "fuzzing $$t for $(FUZZ_SECONDS) s (log: fuzz/target/logs/$$t.log)"; \
+	  (cd fuzz && cargo +nightly fuzz run -s $(FUZZ_SANITIZER) $$features $$t \
+	    target/corpus/$$t corpus/$$t -- -max_total_time=$(FUZZ_SECONDS) \
+	    -rss_limit_mb=$(FUZZ_RSS_MB) -timeout=$(FUZZ_TIMEOUT) -print_final_stats=1) \
+	    > fuzz/target/logs/$$t.log 2>&1 || failed="$$failed $$t"; \
+	  stat() { grep -o "stat::$$1: *[0-9]*" fuzz/target/logs/$$t.log | grep -o '[0-9]*$$' | tail -1; }; \
+	  summary="$$summary$$(printf '%-14s %12s %10s %8s' $$t "$$(stat number_of_executed_units)" \
+	    "$$(stat average_exec_per_sec)" "$$(stat peak_rss_mb)")\n"; \
+	done; \
+	printf '%-14s %12s %10s %8s\n' target executions exec/s "RSS MB"; printf "$$summary"; \
+	if [ -n "$$failed" ]; then \
+	  echo "crashed or failed:$$failed (inputs in fuzz/artifacts/<target>/, logs in fuzz/target/logs/)"; \
+	  exit 1; \
+	fi
 
 bench: bench-ik bench-rpc bench-plan
 
