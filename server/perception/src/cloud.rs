@@ -43,25 +43,26 @@ impl CameraIntrinsics {
     /// [`PerceptionError::InvalidValue`] naming the first bad field, e.g.
     /// `depth_image.intrinsics.fx`.
     pub fn validate(&self) -> Result<(), PerceptionError> {
+        // The pipeline computes in single precision: a double beyond its range is not finite.
         let positive = |field, value: f64| {
-            if value.is_finite() && value > 0.0 {
+            if single_finite(value) && value > 0.0 {
                 Ok(())
             } else {
                 Err(PerceptionError::InvalidValue {
                     field,
                     value,
-                    expected: "a finite value > 0",
+                    expected: "a finite value > 0 (within single precision)",
                 })
             }
         };
         let finite = |field, value: f64| {
-            if value.is_finite() {
+            if single_finite(value) {
                 Ok(())
             } else {
                 Err(PerceptionError::InvalidValue {
                     field,
                     value,
-                    expected: "a finite value",
+                    expected: "a finite value (within single precision)",
                 })
             }
         };
@@ -430,6 +431,12 @@ fn push_row(
             pixel_of_point.push((first_pixel + col) as u32);
         }
     }
+}
+
+/// Whether `value` is finite once cast to single precision, as the pipeline computes.
+#[must_use]
+pub fn single_finite(value: f64) -> bool {
+    (value as f32).is_finite()
 }
 
 #[cfg(test)]

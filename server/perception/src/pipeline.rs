@@ -526,19 +526,19 @@ fn check_pose(world_from_camera: &Isometry3<f64>) -> Result<(), PerceptionError>
         .translation
         .vector
         .iter()
-        .all(|v| v.is_finite())
+        .all(|v| crate::cloud::single_finite(*v))
         && world_from_camera
             .rotation
             .coords
             .iter()
-            .all(|v| v.is_finite());
+            .all(|v| crate::cloud::single_finite(*v));
     if finite {
         Ok(())
     } else {
         Err(PerceptionError::InvalidValue {
             field: "world_from_camera",
             value: f64::NAN,
-            expected: "a finite pose",
+            expected: "a finite pose (within single precision)",
         })
     }
 }
