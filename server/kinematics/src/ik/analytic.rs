@@ -779,6 +779,11 @@ pub(crate) fn wrap_pi(angle: f64) -> f64 {
     if !(-3.0 * PI..=3.0 * PI).contains(&wrapped) {
         wrapped -= TAU * (wrapped / TAU).round();
     }
+    // Past about 1e16 the subtraction above leaves a remainder that steps of 2π no longer
+    // change: reduce it exactly (a non-finite angle stays NaN and ends the loops at once).
+    if !(-3.0 * PI..=3.0 * PI).contains(&wrapped) {
+        wrapped = wrapped.rem_euclid(TAU);
+    }
     while wrapped > PI {
         wrapped -= TAU;
     }
