@@ -412,22 +412,7 @@ mod rpc {
         bytes
     }
 
-    fn pose(p: &Isometry3<f64>) -> pb::Pose {
-        let (t, q) = (p.translation.vector, p.rotation);
-        pb::Pose {
-            translation: Some(pb::Vector3 {
-                x: t.x,
-                y: t.y,
-                z: t.z,
-            }),
-            rotation: Some(pb::Quaternion {
-                x: q.i,
-                y: q.j,
-                z: q.k,
-                w: q.w,
-            }),
-        }
-    }
+    use graspd::rpc::convert::pose;
 
     fn fk(robot: &str, q: &[f64]) -> pb::Pose {
         let chain = crate::ik::builtins()

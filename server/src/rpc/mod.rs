@@ -5,7 +5,7 @@
 //! `status`.
 
 pub mod call;
-mod convert;
+pub mod convert;
 mod grasps;
 mod kinematics;
 mod policy;

@@ -5,11 +5,12 @@
 
 use anyhow::{Context as _, bail};
 use bytes::Bytes;
+use graspd::rpc::convert::pose;
 use graspd::rpc::pb;
 use graspd::rpc::pb::grasp_planner_client::GraspPlannerClient;
 use graspd_perception::CameraIntrinsics;
 use graspd_perception::synthetic::{Primitive, SyntheticScene, look_at};
-use nalgebra::{Isometry3, Point3};
+use nalgebra::Point3;
 use rand::{Rng as _, SeedableRng as _};
 use rand_chacha::ChaCha8Rng;
 use tonic::transport::Channel;
@@ -279,25 +280,6 @@ fn plan_request(rng: &mut ChaCha8Rng, seed: u64) -> pb::PlanGraspsRequest {
         world_from_camera: Some(pose(&scene.world_from_camera)),
         seed,
         ..Default::default()
-    }
-}
-
-/// An isometry on the wire.
-fn pose(isometry: &Isometry3<f64>) -> pb::Pose {
-    let t = isometry.translation.vector;
-    let q = isometry.rotation.coords;
-    pb::Pose {
-        translation: Some(pb::Vector3 {
-            x: t.x,
-            y: t.y,
-            z: t.z,
-        }),
-        rotation: Some(pb::Quaternion {
-            x: q.x,
-            y: q.y,
-            z: q.z,
-            w: q.w,
-        }),
     }
 }
 
