@@ -9,6 +9,14 @@ and the field's clutter-removal protocol beside it (pile or packed scenes, the f
 rule, GSR and DR, depth noise with a per-frame depth-scale factor)::
 
     graspd-eval grasps --scene pile --noise --objects 700-999+hard --clutter 5 --trials 100
+
+``graspd-eval policy`` evaluates a ``graspd/Pick-v0`` policy the same way: a server is started
+on the policy's folder, plans each episode's grasp and (``--rpc stream``, the default) serves
+every action through one StreamPolicy session per episode; one JSON line per object set, with
+the open-loop executor on the same scenes and plans beside it (paired)::
+
+    graspd-eval policy --manifest models/pick_policy.toml --sets 700-999 named \
+        --episodes 200 --noise
 """
 
 from __future__ import annotations
@@ -65,6 +73,25 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--json-out", type=Path, default=None,
                    help="also append the JSON lines to this file")
     g.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    pol = sub.add_parser("policy", help="a pick policy's success per object set (graspd/Pick-v0)")
+    pol.add_argument("--manifest", type=Path, default=Path("models/pick_policy.toml"),
+                     help="the policy's manifest (its folder is the started server's models)")
+    pol.add_argument("--sets", nargs="+", default=["700-999", "named"],
+                     help="held-out object sets, one row each (default 700-999 named)")
+    pol.add_argument("--episodes", type=int, default=200, help="episodes per set (default 200)")
+    pol.add_argument("--first-seed", type=int, default=20_000)
+    pol.add_argument("--noise", action="store_true",
+                     help="perception noise (depth scale, planned pose and width) and "
+                          "action-timing noise")
+    pol.add_argument("--distractors", type=int, nargs=2, default=[0, 0], metavar=("MIN", "MAX"))
+    pol.add_argument("--rpc", choices=["stream", "step", "local"], default="stream",
+                     help="actions from StreamPolicy, StepPolicy, or the TorchScript file here")
+    pol.add_argument("--no-open-loop", action="store_true",
+                     help="skip the paired open-loop executor")
+    pol.add_argument("--server-binary", type=Path, default=None)
+    pol.add_argument("--address", default=None,
+                     help="use a running server (serving the policy) at HOST:PORT")
+    pol.add_argument("--json-out", type=Path, default=None)
     return parser
 
 
@@ -128,9 +155,41 @@ def _grasps(args: argparse.Namespace) -> int:
     return 0
 
 
+def _policy(args: argparse.Namespace) -> int:
+    from graspd.rl.pick_eval import evaluate_policy
+
+    rows = evaluate_policy(manifest=args.manifest, sets=args.sets, episodes=args.episodes,
+                           noise=args.noise, distractors=(args.distractors[0],
+                                                          args.distractors[1]),
+                           open_loop=not args.no_open_loop, rpc=args.rpc, address=args.address,
+                           binary=args.server_binary, first_seed=args.first_seed)
+    print(f"{'objects':<12} {'episodes':>8} {'success':>8} {'wilson95':<14} {'open loop':>9} "
+          f"{'diff':>6} {'ci95':<16}")
+    for r in rows:
+        lo, hi = r["wilson95"]
+        line = f"{r['objects']:<12} {r['episodes']:>8} {r['success']:>8.3f} [{lo:.3f},{hi:.3f}]"
+        if "open_loop_success" in r:
+            dlo, dhi = r["vs_open_loop_ci95"]
+            line += (f" {r['open_loop_success']:>9.3f} {r['vs_open_loop']:>+6.3f} "
+                     f"[{dlo:+.3f},{dhi:+.3f}]")
+        print(line)
+    lines = [json.dumps(r) for r in rows]
+    for line in lines:
+        print(line)
+    if args.json_out is not None:
+        with args.json_out.open("a") as out:
+            for line in lines:
+                out.write(line + "\n")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    if args.command == "policy":
+        if args.episodes < 1:
+            parser.error("--episodes: expected at least 1")
+        return _policy(args)
     if args.command == "grasps":
         _check(parser, args)
         return _grasps(args)

@@ -28,7 +28,8 @@ from graspd.rl.env import ACTION_DIM, ACTION_SCALE, CONTROL_HZ, OBS_DIM, PHYSICS
 if TYPE_CHECKING:
     from stable_baselines3.sac.policies import Actor
 
-__all__ = ["DeterministicActor", "export", "manifest_text"]
+__all__ = ["DeterministicActor", "GaussianMean", "export", "export_pick", "manifest_text",
+           "pick_manifest_text"]
 
 NAME = "grasp_lift"
 FILE = "grasp_lift_policy.pt"
@@ -58,6 +59,25 @@ class DeterministicActor(nn.Module):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         squashed = torch.tanh(self.mu(self.latent_pi(obs.float())))
         return self.low + (squashed + 1.0) * 0.5 * (self.high - self.low)
+
+
+class GaussianMean(nn.Module):
+    """``obs -> clip(μ(obs), low, high)`` of an SB3 PPO policy (what ``predict`` returns with
+    ``deterministic=True``)."""
+
+    low: torch.Tensor
+    high: torch.Tensor
+
+    def __init__(self, policy: Any, low: np.ndarray, high: np.ndarray) -> None:
+        super().__init__()
+        self.policy_net = policy.mlp_extractor.policy_net
+        self.action_net = policy.action_net
+        self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32))
+        self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        mean = self.action_net(self.policy_net(obs.float()))
+        return torch.maximum(torch.minimum(mean, self.high), self.low)
 
 
 def manifest_text(
@@ -130,6 +150,83 @@ def export(
     (out / "grasp_lift_policy.toml").write_text(
         manifest_text(low=low.tolist(), high=high.tolist(), summary=summary, success=success)
     )
+    return pt
+
+
+def pick_manifest_text(*, name: str, file: str, config: dict[str, Any], low: list[float],
+                       high: list[float], summary: dict[str, Any] | None,
+                       evaluation: list[dict[str, Any]] | None) -> str:
+    """The manifest of a ``graspd/Pick-v0`` policy: env id and version, the environment
+    variant, the observation layout (one table per field), training and evaluation."""
+    from graspd.rl.pick import ENV_ID, ENV_VERSION, OBSERVATION_LAYOUTS, Observation
+
+    variant = Observation(config["observation"])
+    layout = OBSERVATION_LAYOUTS[variant]
+    s = summary or {}
+    desc = (f"{s.get('algo', '?')} (Stable-Baselines3) on {ENV_ID} v{ENV_VERSION}, "
+            f"{s.get('train_steps', '?')} env steps in {s.get('train_wall_s', '?')} s wall on "
+            f"{s.get('n_envs', '?')} environments ({s.get('demo_episodes', 0)} demonstration "
+            f"episodes), {s.get('env_steps_per_s', '?')} env steps/s; validation success "
+            f"{s.get('best_validation_success', '?')}. Actions in [-1, 1]: dx, dy, dz of the "
+            "hand target in the hand frame (x 0.01 m), rotation about the approach (x 0.1 rad), "
+            "gripper (below 0 closes with the grip force, g >= 0 opens to g x 0.08 m).")
+    for row in evaluation or []:
+        desc += (f" Evaluation on {row['objects']}: {row['success']:.3f} over "
+                 f"{row['episodes']} episodes (seeds {row['seeds']})")
+        if "open_loop_success" in row:
+            desc += f", open loop on the same plans {row['open_loop_success']:.3f}"
+        desc += "."
+
+    def fmt(xs: list[float]) -> str:
+        return "[" + ", ".join(f"{x:.1f}" for x in xs) + "]"
+
+    lines = [
+        f'name = "{name}"', 'kind = "policy"', f'file = "{file}"',
+        f"input_dim = {sum(w for _, w, _ in layout)}", "output_dim = 5",
+        f"action_low = {fmt(low)}", f"action_high = {fmt(high)}",
+        f'env_id = "{ENV_ID}"', f"env_version = {ENV_VERSION}",
+        f'observation_variant = "{variant}"',
+        f"noise = {str(bool(config.get('noise'))).lower()}",
+        f'train_objects = "{config.get("objects", "train")}"',
+        f'description = """{desc}"""', "",
+    ]
+    offset = 0
+    for field, width, unit in layout:
+        lines += ["[[observation]]", f'field = "{field}"', f"offset = {offset}",
+                  f"width = {width}", f'unit = "{unit}"', ""]
+        offset += width
+    return "\n".join(lines)
+
+
+def export_pick(model_path: Path | str, algo: str, out_dir: Path | str, *, name: str = "pick",
+                config: dict[str, Any], summary: dict[str, Any] | None = None,
+                evaluation: list[dict[str, Any]] | None = None) -> Path:
+    """Traces a pick policy (SAC actor or PPO mean) into ``out_dir/NAME_policy.pt`` with its
+    manifest ``NAME_policy.toml``; returns the .pt path."""
+    from stable_baselines3 import PPO, SAC
+
+    from graspd.rl.pick import obs_dim
+
+    model: Any = (SAC if algo.lower() == "sac" else PPO).load(model_path, device="cpu")
+    if not isinstance(model.action_space, spaces.Box):
+        raise ValueError(f"{model_path}: expected a Box action space, got {model.action_space}")
+    low = model.action_space.low.astype(np.float32)
+    high = model.action_space.high.astype(np.float32)
+    module: nn.Module
+    if algo.lower() == "sac":
+        module = DeterministicActor(model.policy.actor, low, high).eval()
+    else:
+        module = GaussianMean(model.policy, low, high).eval()
+    n = obs_dim(config["observation"])
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    pt = out / f"{name}_policy.pt"
+    with warnings.catch_warnings(), torch.no_grad():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.jit.trace(module, torch.zeros(1, n)).save(str(pt))
+    (out / f"{name}_policy.toml").write_text(pick_manifest_text(
+        name=name, file=pt.name, config=config, low=low.tolist(), high=high.tolist(),
+        summary=summary, evaluation=evaluation))
     return pt
 
 

@@ -5,6 +5,7 @@ No PyBullet here, so that everything can be tested on plain arrays.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,8 +73,25 @@ def convex_hull_faces(points: npt.ArrayLike) -> IntArray:
 
     Incremental construction; points within a relative tolerance of a face count as inside.
     Returns an empty (0×3) array when the points span no volume (fewer than four, or flat).
+    The faces depend on the points' shape only (not their place or size), so the hulls of the
+    last few thousand shapes are remembered: a rescaled or moved object costs nothing again.
     """
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) < 4:
+        return np.zeros((0, 3), dtype=np.int64)
+    span = float(np.max(np.ptp(p, axis=0)))
+    if span <= 0.0:
+        return np.zeros((0, 3), dtype=np.int64)
+    shape = np.round((p - p.min(axis=0)) / span, 12)
+    return _hull_of_shape(shape.tobytes(), len(p)).copy()
+
+
+@functools.lru_cache(maxsize=4096)
+def _hull_of_shape(key: bytes, count: int) -> IntArray:
+    return _convex_hull_faces(np.frombuffer(key, dtype=np.float64).reshape(count, 3))
+
+
+def _convex_hull_faces(p: FloatArray) -> IntArray:
     empty = np.zeros((0, 3), dtype=np.int64)
     if len(p) < 4:
         return empty
