@@ -13,7 +13,7 @@ export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export GRASPD_BIN ?= $(CURDIR)/target/debug/graspd
 CARGO ?= cargo
 
-.PHONY: help venv build release proto demo test test-rust test-python lint fmt fuzz bench bench-ik bench-plan bench-plan-instructions bench-rpc bench-policy bench-load train-policy grasp-data train-grasp-model clean deploy-up deploy-down deploy-test deploy-validate
+.PHONY: help venv build release proto demo test test-rust test-python lint fmt fuzz bench bench-ik bench-plan bench-plan-instructions bench-rpc bench-policy bench-load train-policy rl-compare train-pick-policy grasp-data train-grasp-model clean deploy-up deploy-down deploy-test deploy-validate
 
 help:
 	@echo "make demo     start a server, query it, stop it"
@@ -21,6 +21,8 @@ help:
 	@echo "make build    debug build of the server (release: make release)"
 	@echo "make proto    regenerate the Python stubs from proto/"
 	@echo "make train-policy  retrain the GraspLift policy shipped in models/"
+	@echo "make rl-compare    PPO vs SAC (with and without demonstrations) on graspd/Pick-v0"
+	@echo "make train-pick-policy  train, evaluate and export the Pick-v0 policy into models/"
 	@echo "make grasp-data    grasp-success labels from physics (training objects), resumable"
 	@echo "make train-grasp-model  grasp-data, server features, a grasp-quality model in models/"
 	@echo "make bench    benchmarks (bench-ik: IK protocol, bench-plan: PlanGrasps latency)"
@@ -165,6 +167,23 @@ bench-load: release
 # Retrain the shipped GraspLift policy from scratch (SAC, ~5 min on 2 cores) and export it.
 train-policy: $(STAMP)
 	$(PY) -m graspd.rl.train --run runs/grasp_lift --export models
+
+# graspd/Pick-v0, conditioned on a release server's PlanGrasps, noise on. RL_MINUTES of wall time
+# a run (demonstrations included). rl-compare: PPO and SAC, with and without 200 demonstration
+# episodes, each evaluated on 100 held-out episodes (700-999); the table lands in
+# runs/rl-compare/compare.md. train-pick-policy: one run of PICK_ALGO, evaluated (700-999 and
+# named, paired with open loop) and exported to models/pick_policy.{pt,toml}.
+RL_MINUTES ?= 10
+PICK_ALGO ?= sac
+rl-compare: release
+	$(PY) -m graspd.rl.pick_train --compare --minutes $(RL_MINUTES) --demos 200 --noise \
+	  --server-binary target/release/graspd --eval-objects 700-999 --eval-episodes 100 \
+	  --run runs/rl-compare
+
+train-pick-policy: release
+	$(PY) -m graspd.rl.pick_train --algo $(PICK_ALGO) --minutes $(RL_MINUTES) --demos 200 \
+	  --noise --server-binary target/release/graspd --run runs/pick --eval-episodes 200 \
+	  --export models
 
 bench-policy: release
 	$(CARGO) bench -p graspd --bench rpc -- --models-dir $(CURDIR)/models --policy grasp_lift

@@ -105,7 +105,9 @@ def test_graspd_eval_policy_end_to_end(pick_server, policy_dir, capsys):
     lines = [json.loads(x) for x in capsys.readouterr().out.splitlines() if x.startswith("{")]
     assert len(lines) == 1
     row = lines[0]
-    assert row["protocol"] == "policy"
+    assert row["protocol"] == "rl"
+    assert row["env"] == "graspd/Pick-v0"
+    assert row["train_steps"] == 0  # the manifest's training figures come along
     assert row["objects"] == "named"
     assert row["episodes"] == 2
     assert row["rpc"] == "stream"

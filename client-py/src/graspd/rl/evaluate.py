@@ -10,6 +10,12 @@ episode). It prints a table and then one JSON line::
 
 The training figures come from ``--summary`` (the run's ``summary.json``, by default
 ``models/grasp_lift/summary.json``).
+
+``--env pick`` evaluates a ``graspd/Pick-v0`` policy per object set instead (the same as
+``graspd-eval policy``; see :mod:`graspd.rl.pick_eval`)::
+
+    python -m graspd.rl.evaluate --env pick --manifest models/pick_policy.toml \
+        --sets 700-999 named --episodes 200 --noise
 """
 
 from __future__ import annotations
@@ -111,6 +117,12 @@ def run_episodes(
 def main(argv: list[str] | None = None) -> None:
     """Command line of the evaluation."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--env", choices=["grasp_lift", "pick"], default="grasp_lift")
+    ap.add_argument("--manifest", type=Path, default=Path("models/pick_policy.toml"),
+                    help="--env pick: the policy's manifest")
+    ap.add_argument("--sets", nargs="+", default=["700-999", "named"],
+                    help="--env pick: held-out object sets")
+    ap.add_argument("--noise", action="store_true", help="--env pick: perception/timing noise")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--first-seed", type=int, default=EVAL_SEEDS.start)
     ap.add_argument("--model", type=Path, default=Path("models/grasp_lift_policy.pt"))
@@ -119,6 +131,19 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--rpc", choices=["step", "stream"], default="step")
     ap.add_argument("--name", default="grasp_lift", help="the policy's name on the server")
     args = ap.parse_args(argv)
+    if args.env == "pick":
+        from graspd.eval.cli import main as eval_main
+
+        forwarded = ["policy", "--manifest", str(args.manifest), "--sets", *args.sets,
+                     "--episodes", str(args.episodes), "--rpc", args.rpc]
+        if args.server is not None:
+            forwarded += ["--address", args.server]
+        if args.noise:
+            forwarded.append("--noise")
+        if args.first_seed != EVAL_SEEDS.start:
+            forwarded += ["--first-seed", str(args.first_seed)]
+        eval_main(forwarded)
+        return
     seeds = range(args.first_seed, args.first_seed + args.episodes)
 
     if args.server is None:

@@ -188,6 +188,9 @@ def pick_manifest_text(*, name: str, file: str, config: dict[str, Any], low: lis
         f'observation_variant = "{variant}"',
         f"noise = {str(bool(config.get('noise'))).lower()}",
         f'train_objects = "{config.get("objects", "train")}"',
+        f'algo = "{s.get("algo", "?")}"', f"train_steps = {int(s.get('train_steps', 0))}",
+        f"train_wall_s = {float(s.get('train_wall_s', 0.0))}",
+        f"env_steps_per_s = {float(s.get('env_steps_per_s', 0.0))}",
         f'description = """{desc}"""', "",
     ]
     offset = 0

@@ -133,7 +133,7 @@ def evaluate_sets(act: Policy | None, config: PickConfig, planner: Planner,
         cfg = replace(config, objects=name)
         closed = run_closed_loop(act, cfg, planner, seeds, sessions=sessions)
         row: dict[str, Any] = {
-            "protocol": "policy", "env": "graspd/Pick-v0", "objects": name,
+            "protocol": "rl", "env": "graspd/Pick-v0", "objects": name,
             "observation": str(cfg.observation), "noise": cfg.noise,
             "distractors": list(cfg.distractors), "episodes": closed["episodes"],
             "seeds": f"{seeds.start}-{seeds.stop - 1}", "success": closed["success"],
@@ -209,5 +209,7 @@ def evaluate_policy(*, manifest: Path, sets: Sequence[str], episodes: int, noise
               server.client(busy_retries=20) as client):
             rows = run(client)
     for row in rows:
-        row.update(policy=name, rpc=rpc)
+        row.update(policy=name, rpc=rpc, algo=info.get("algo"),
+                   train_steps=info.get("train_steps"), train_wall_s=info.get("train_wall_s"),
+                   env_steps_per_s=info.get("env_steps_per_s"))
     return rows

@@ -321,6 +321,10 @@ def main(argv: list[str] | None = None) -> None:
                     help="the graspd binary to start (default: the repository's debug build)")
     ap.add_argument("--eval-objects", default="700-999")
     ap.add_argument("--eval-episodes", type=int, default=100)
+    ap.add_argument("--export", type=Path, default=None,
+                    help="after training: evaluate on 700-999 and named (--eval-episodes each, "
+                         "paired with open loop) and export the policy and its manifest here")
+    ap.add_argument("--name", default="pick", help="the exported policy's name")
     args = ap.parse_args(argv)
     config = _config(args)
     with planner_context(args.planner, address=args.address,
@@ -335,6 +339,27 @@ def main(argv: list[str] | None = None) -> None:
                             minutes=args.minutes, max_steps=args.max_steps, demos=args.demos,
                             seed=args.seed)
             print(json.dumps({k: v for k, v in summary.items() if k != "history"}))
+            if args.export is not None:
+                _export(args, config, planner, summary)
+
+
+def _export(args: argparse.Namespace, config: PickConfig, planner: Planner,
+            summary: dict[str, Any]) -> None:
+    from graspd.rl.export import export_pick
+    from graspd.rl.pick_eval import evaluate_sets
+
+    model = _load(args.algo, args.run / "model.zip")
+    rows = evaluate_sets(lambda o: model.predict(o, deterministic=True)[0], config, planner,
+                         ["700-999", "named"], args.eval_episodes)
+    for row in rows:
+        row.pop("outcomes", None)
+        print(json.dumps(row))
+    pt = export_pick(args.run / "model.zip", args.algo, args.export, name=args.name,
+                     config=config.as_dict(), summary=summary, evaluation=rows)
+    logs = args.export / args.name
+    logs.mkdir(parents=True, exist_ok=True)
+    (logs / "summary.json").write_text(json.dumps({**summary, "evaluation": rows}, indent=2))
+    print(f"exported {pt}")
 
 
 if __name__ == "__main__":
