@@ -145,14 +145,19 @@ def _grasps(args: argparse.Namespace) -> int:
     print(header(config))
     for row in rows:
         print(row.human())
-    lines = [json.dumps(row.row, sort_keys=False) for row in rows]
+    _emit([row.row for row in rows], args.json_out)
+    return 0
+
+
+def _emit(rows: Sequence[dict[str, object]], json_out: Path | None) -> None:
+    """One JSON line per row on stdout, and appended to ``json_out`` if given."""
+    lines = [json.dumps(row, sort_keys=False) for row in rows]
     for line in lines:
         print(line)
-    if args.json_out is not None:
-        with args.json_out.open("a") as out:
+    if json_out is not None:
+        with json_out.open("a") as out:
             for line in lines:
                 out.write(line + "\n")
-    return 0
 
 
 def _policy(args: argparse.Namespace) -> int:
@@ -173,13 +178,7 @@ def _policy(args: argparse.Namespace) -> int:
             line += (f" {r['open_loop_success']:>9.3f} {r['vs_open_loop']:>+6.3f} "
                      f"[{dlo:+.3f},{dhi:+.3f}]")
         print(line)
-    lines = [json.dumps(r) for r in rows]
-    for line in lines:
-        print(line)
-    if args.json_out is not None:
-        with args.json_out.open("a") as out:
-            for line in lines:
-                out.write(line + "\n")
+    _emit(rows, args.json_out)
     return 0
 
 

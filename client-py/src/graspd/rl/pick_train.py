@@ -39,6 +39,7 @@ from graspd.rl.pick import (
     ServerPlanner,
     scripted_pick_action,
 )
+from graspd.rl.train import evaluate_policy_success
 
 __all__ = ["ALGOS", "collect_demos", "main", "planner_context", "train"]
 
@@ -133,20 +134,6 @@ def _clone(model: Any, rows: list[tuple[Any, ...]], *, updates: int, seed: int) 
     return loss_value
 
 
-def success_rate(act: Callable[[Any], Any], env: PickEnv, seeds: range | list[int]) -> float:
-    """Success of ``act(obs) -> action`` over one episode per seed in ``env``."""
-    wins = 0
-    for s in seeds:
-        obs, _ = env.reset(seed=s)
-        done = False
-        info: dict[str, Any] = {}
-        while not done:
-            obs, _, terminated, truncated, info = env.step(act(obs))
-            done = terminated or truncated
-        wins += bool(info.get("is_success"))
-    return wins / max(len(seeds), 1)
-
-
 def train(*, algo: str, config: PickConfig, planner: Planner, run: Path = DEFAULT_RUN,
           minutes: float = 15.0, max_steps: int = 1_000_000, demos: int = 0,
           demo_noise: float = 0.2, seed: int = 0, n_envs: int = 2,
@@ -197,8 +184,8 @@ def train(*, algo: str, config: PickConfig, planner: Planner, run: Path = DEFAUL
     history: list[dict[str, float]] = []
 
     def validate(steps: int) -> float:
-        rate = success_rate(lambda o: model.predict(o, deterministic=True)[0], val_env,
-                            validation)
+        rate = evaluate_policy_success(lambda o: model.predict(o, deterministic=True)[0],
+                                       validation, env=val_env)
         history.append({"steps": steps, "success": rate,
                         "minutes": round((time.monotonic() - t_start) / 60, 2)})
         if rate > best["success"]:

@@ -76,9 +76,10 @@ def fill_demos(model: Any, episodes: int, *, noise: float, seed: int) -> int:
 
 
 def evaluate_policy_success(
-    act: Any, seeds: range | list[int], *, env: GraspLiftEnv | None = None
+    act: Any, seeds: range | list[int], *, env: Any | None = None
 ) -> float:
-    """Success rate of ``act(obs) -> action`` over one episode per seed."""
+    """Success rate of ``act(obs) -> action`` over one episode per seed, in ``env`` (any
+    environment whose last ``info`` says ``is_success``; a new GraspLift one by default)."""
     own = env is None
     env = env or GraspLiftEnv()
     wins = 0
