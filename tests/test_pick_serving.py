@@ -122,3 +122,35 @@ def test_graspd_eval_policy_refuses_training_objects(policy_dir):
     with pytest.raises(ValueError, match="share"):
         main(["policy", "--manifest", str(policy_dir / "pick_policy.toml"), "--sets", "0-99",
               "--episodes", "1", "--address", "127.0.0.1:1"])
+
+
+MODELS = Path(__file__).resolve().parents[1] / "models"
+
+
+def test_the_shipped_pick_policy_matches_its_manifest():
+    import torch
+
+    from graspd.rl.pick_eval import read_manifest
+
+    manifest = read_manifest(MODELS / "pick_policy.toml")
+    assert manifest["observation_variant"] == "planned"
+    assert manifest["noise"] is True
+    assert manifest["train_wall_s"] <= 3600  # the training budget
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        module = torch.jit.load(str(MODELS / manifest["file"]))
+    with torch.no_grad():
+        out = module(torch.zeros(3, manifest["input_dim"])).numpy()
+    assert out.shape == (3, ACTION_DIM)
+    assert (out >= -1.0).all() and (out <= 1.0).all()
+
+
+def test_the_shipped_pick_policy_picks_held_out_objects_through_stream_policy(client):
+    from graspd.rl.pick_eval import run_closed_loop
+
+    seeds = range(20_000, 20_006)
+    result = run_closed_loop(None, PickConfig(objects="700-999", noise=True),
+                             ServerPlanner(client), seeds,
+                             sessions=lambda: client.policy_session("pick"))
+    assert result["episodes"] == 6
+    assert result["success"] >= 0.5

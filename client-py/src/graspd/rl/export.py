@@ -167,7 +167,9 @@ def pick_manifest_text(*, name: str, file: str, config: dict[str, Any], low: lis
             f"{s.get('train_steps', '?')} env steps in {s.get('train_wall_s', '?')} s wall on "
             f"{s.get('n_envs', '?')} environments ({s.get('demo_episodes', 0)} demonstration "
             f"episodes), {s.get('env_steps_per_s', '?')} env steps/s; validation success "
-            f"{s.get('best_validation_success', '?')}. Actions in [-1, 1]: dx, dy, dz of the "
+            f"{s.get('best_validation_success', '?')} (the exported model is the best "
+            f"validated, after {s.get('best_steps', '?')} env steps). Actions in [-1, 1]: dx, "
+            "dy, dz of the "
             "hand target in the hand frame (x 0.01 m), rotation about the approach (x 0.1 rad), "
             "gripper (below 0 closes with the grip force, g >= 0 opens to g x 0.08 m).")
     for row in evaluation or []:
@@ -191,6 +193,7 @@ def pick_manifest_text(*, name: str, file: str, config: dict[str, Any], low: lis
         f'algo = "{s.get("algo", "?")}"', f"train_steps = {int(s.get('train_steps', 0))}",
         f"train_wall_s = {float(s.get('train_wall_s', 0.0))}",
         f"env_steps_per_s = {float(s.get('env_steps_per_s', 0.0))}",
+        f"model_steps = {int(s.get('best_steps', s.get('train_steps', 0)))}",
         f'description = """{desc}"""', "",
     ]
     offset = 0
@@ -198,6 +201,18 @@ def pick_manifest_text(*, name: str, file: str, config: dict[str, Any], low: lis
         lines += ["[[observation]]", f'field = "{field}"', f"offset = {offset}",
                   f"width = {width}", f'unit = "{unit}"', ""]
         offset += width
+    for row in evaluation or []:
+        lines += ["[[evaluation]]", f'objects = "{row["objects"]}"',
+                  f"episodes = {int(row['episodes'])}", f'seeds = "{row["seeds"]}"',
+                  f"noise = {str(bool(row.get('noise'))).lower()}",
+                  f'rpc = "{row.get("rpc", "local")}"', f"success = {float(row['success'])}",
+                  f"wilson95 = [{row['wilson95'][0]}, {row['wilson95'][1]}]"]
+        if "open_loop_success" in row:
+            lo, hi = row["vs_open_loop_ci95"]
+            lines += [f"open_loop_success = {float(row['open_loop_success'])}",
+                      f"vs_open_loop = {float(row['vs_open_loop'])}",
+                      f"vs_open_loop_ci95 = [{lo}, {hi}]"]
+        lines.append("")
     return "\n".join(lines)
 
 
@@ -234,15 +249,31 @@ def export_pick(model_path: Path | str, algo: str, out_dir: Path | str, *, name:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Command line: export a saved SAC model."""
+    """Command line: export a saved SAC model (GraspLift), or with ``--pick ALGO`` a
+    ``graspd/Pick-v0`` policy, its manifest holding the run's summary and the evaluation rows
+    of ``--evaluation`` (``graspd-eval policy --json-out``)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("model", type=Path, help="a Stable-Baselines3 SAC .zip")
+    ap.add_argument("model", type=Path, help="a Stable-Baselines3 .zip")
     ap.add_argument("--out", type=Path, default=Path("models"))
     ap.add_argument("--summary", type=Path, default=None, help="the run's summary.json")
     ap.add_argument("--success", type=float, default=None, help="evaluation success rate")
+    ap.add_argument("--pick", choices=["ppo", "sac"], default=None,
+                    help="a graspd/Pick-v0 policy trained with this algorithm")
+    ap.add_argument("--name", default="pick", help="--pick: the policy's name")
+    ap.add_argument("--evaluation", type=Path, default=None,
+                    help="--pick: JSON lines of graspd-eval policy for the manifest")
     args = ap.parse_args(argv)
     summary = json.loads(args.summary.read_text()) if args.summary else None
-    print(export(args.model, args.out, summary=summary, success=args.success))
+    if args.pick is None:
+        print(export(args.model, args.out, summary=summary, success=args.success))
+        return
+    rows = ([json.loads(line) for line in args.evaluation.read_text().splitlines() if line]
+            if args.evaluation else None)
+    config = (summary or {}).get("config")
+    if config is None:
+        raise SystemExit("--pick needs --summary with the run's environment config")
+    print(export_pick(args.model, args.pick, args.out, name=args.name, config=config,
+                      summary=summary, evaluation=rows))
 
 
 if __name__ == "__main__":
