@@ -136,6 +136,13 @@ def test_the_shipped_pick_policy_matches_its_manifest():
     assert manifest["observation_variant"] == "planned"
     assert manifest["noise"] is True
     assert manifest["train_wall_s"] <= 3600  # the training budget
+    evaluated = {row["objects"]: row for row in manifest["evaluation"]}
+    assert set(evaluated) == {"700-999", "named"}
+    for row in evaluated.values():
+        assert row["episodes"] >= 200 and row["noise"] and row["rpc"] == "stream"
+        lo, hi = row["wilson95"]
+        assert lo <= row["success"] <= hi
+        assert row["vs_open_loop"] == pytest.approx(row["success"] - row["open_loop_success"])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
         module = torch.jit.load(str(MODELS / manifest["file"]))
