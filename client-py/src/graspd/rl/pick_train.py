@@ -12,7 +12,8 @@ from an actor cloned from them (maximum likelihood of the demonstrated actions u
 policy's Gaussian, a few epochs) and then learns on-policy. The grasp source is the server's
 PlanGrasps (``--planner server``, a server is started unless ``--address`` names one) or the
 true-geometry oracle (``--planner oracle``, no server). Each run writes ``summary.json`` (env
-steps, wall time, env steps/s, validation history) and ``model.zip`` (the best validated).
+steps, wall time, env steps/s, validation history), ``logs/progress.csv`` (the learner's
+curves) and ``model.zip`` (the best validated).
 """
 
 from __future__ import annotations
@@ -143,6 +144,7 @@ def train(*, algo: str, config: PickConfig, planner: Planner, run: Path = DEFAUL
     ``max_steps`` env steps; keeps the best validated model in ``run/model.zip``."""
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import configure as configure_logger
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -169,6 +171,8 @@ def train(*, algo: str, config: PickConfig, planner: Planner, run: Path = DEFAUL
                     n_epochs=10, gamma=0.97, gae_lambda=0.95, ent_coef=0.0, clip_range=0.2,
                     policy_kwargs={**policy_kwargs, "log_std_init": -1.0}, seed=seed,
                     verbose=verbose, device="cpu")
+    # Training curves go to the run (progress.csv), not to a folder of their own in /tmp.
+    model.set_logger(configure_logger(str(run / "logs"), ["csv"]))
     demo_steps, clone_nll = 0, None
     if demos > 0:
         rows = collect_demos(config, planner, demos, noise=demo_noise,
