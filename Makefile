@@ -174,7 +174,7 @@ train-policy: $(STAMP)
 # runs/rl-compare/compare.md. train-pick-policy: one run of PICK_ALGO, evaluated (700-999 and
 # named, paired with open loop) and exported to models/pick_policy.{pt,toml}.
 RL_MINUTES ?= 10
-PICK_ALGO ?= sac
+PICK_ALGO ?= ppo
 rl-compare: release
 	$(PY) -m graspd.rl.pick_train --compare --minutes $(RL_MINUTES) --demos 200 --noise \
 	  --server-binary target/release/graspd --eval-objects 700-999 --eval-episodes 100 \
