@@ -26,13 +26,7 @@ export GRASPD_PROMETHEUS_PORT=${GRASPD_PROMETHEUS_PORT:-9091}
 
 log() { printf 'compose.sh: %s\n' "$*" >&2; }
 
-docker_engine_answers() {
-    command -v docker >/dev/null 2>&1 || return 1
-    local info
-    info=$(env -u DOCKER_HOST docker info --format '{{.ServerVersion}} {{.OperatingSystem}}' 2>/dev/null) \
-        || return 1
-    [[ -n "$info" && "$info" != *podman* ]]
-}
+source "$here/engine.sh"
 
 if docker_engine_answers; then
     unset DOCKER_HOST

@@ -18,13 +18,7 @@ CONF=/etc/containers/containers.conf
 
 log() { printf 'podman-setup: %s\n' "$*" >&2; }
 
-docker_engine_answers() {
-    command -v docker >/dev/null 2>&1 || return 1
-    local info
-    info=$(env -u DOCKER_HOST docker info --format '{{.ServerVersion}} {{.OperatingSystem}}' 2>/dev/null) \
-        || return 1
-    [[ -n "$info" && "$info" != *podman* ]]
-}
+source "$(dirname "$0")/engine.sh"
 
 if docker_engine_answers; then
     log "a Docker engine answers: nothing to set up"

@@ -60,18 +60,20 @@ def test_check_env_with_plans_from_the_server(pick_server, observation):
                       planner=ServerPlanner(client))
         try:
             check_env(env, skip_render_check=True)
-            obs, _ = env.reset(seed=20_000)
+            obs, info = env.reset(seed=20_000)
             assert obs.shape == (obs_dim(observation),)
             assert env.episode is not None
             # The episode is conditioned on one of the server's grasps, perturbed by the noise.
             assert env.episode.planned.width <= 0.08
             assert not np.array_equal(env.episode.grasp.tcp_in_world,
                                       env.episode.planned.tcp_in_world)
-            done, n = False, 0
+            # The truth observation's object is the one the plan grasps, named in the info.
+            assert info["target"] in info["objects"]
+            done = False
             while not done:
-                obs, _, te, tr, _ = env.step(scripted_pick_action(obs))
-                done, n = te or tr, n + 1
-            assert n <= env.config.max_steps
+                obs, _, te, tr, info = env.step(scripted_pick_action(obs))
+                done = te or tr
+            assert isinstance(info["is_success"], bool)
         finally:
             env.close()
 
@@ -96,12 +98,13 @@ def test_the_served_policy_acts_as_its_file(pick_server, policy_dir):
         assert streamed.shape == (5, ACTION_DIM)
 
 
-def test_graspd_eval_policy_end_to_end(pick_server, policy_dir, capsys):
+@pytest.mark.parametrize("rpc", ["stream", "scripted"])
+def test_graspd_eval_policy_end_to_end(pick_server, policy_dir, capsys, rpc):
     from graspd.eval.cli import main
 
     address = f"127.0.0.1:{pick_server.port}"
     assert main(["policy", "--manifest", str(policy_dir / "pick_policy.toml"), "--sets", "named",
-                 "--episodes", "2", "--noise", "--address", address]) == 0
+                 "--episodes", "2", "--noise", "--address", address, "--rpc", rpc]) == 0
     lines = [json.loads(x) for x in capsys.readouterr().out.splitlines() if x.startswith("{")]
     assert len(lines) == 1
     row = lines[0]
@@ -110,7 +113,7 @@ def test_graspd_eval_policy_end_to_end(pick_server, policy_dir, capsys):
     assert row["train_steps"] == 0  # the manifest's training figures come along
     assert row["objects"] == "named"
     assert row["episodes"] == 2
-    assert row["rpc"] == "stream"
+    assert row["rpc"] == rpc
     assert 0.0 <= row["success"] <= 1.0
     assert 0.0 <= row["open_loop_success"] <= 1.0
     assert row["vs_open_loop"] == pytest.approx(row["success"] - row["open_loop_success"])

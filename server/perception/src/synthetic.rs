@@ -132,6 +132,32 @@ pub fn look_at(eye: &Point3<f64>, target: &Point3<f64>) -> Isometry3<f64> {
 }
 
 impl SyntheticScene {
+    /// A 640×480 D435 (fx = fy = 385, cx = 320, cy = 240, noisy, 3 m range) at `eye` looking at
+    /// `target`, over `primitives`, its noise drawn from `seed`.
+    #[must_use]
+    pub fn d435_at(
+        eye: &Point3<f64>,
+        target: &Point3<f64>,
+        primitives: Vec<Primitive>,
+        seed: u64,
+    ) -> Self {
+        Self {
+            intrinsics: CameraIntrinsics {
+                width: 640,
+                height: 480,
+                fx: 385.0,
+                fy: 385.0,
+                cx: 320.0,
+                cy: 240.0,
+            },
+            world_from_camera: look_at(eye, target),
+            primitives,
+            max_range: 3.0,
+            noise: true,
+            seed,
+        }
+    }
+
     /// The benchmark frame: a 640×480 D435 (fx = fy = 385, cx = 320, cy = 240) 0.6 m above the
     /// table, tilted 55° down, looking at three boxes, two cylinders and a ball; every pixel
     /// sees the table or an object (≈ 307k valid points).

@@ -2,6 +2,7 @@
 //! once, and every refusal names the request field it comes from.
 
 use graspd_kinematics::{Chain, JointKind, JointVector};
+use graspd_perception::CameraIntrinsics;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use tonic::Status;
 
@@ -57,6 +58,18 @@ pub fn optional_isometry(
     pose: Option<&pb::Pose>,
 ) -> Result<Option<Isometry3<f64>>, Status> {
     pose.map(|p| isometry(field, Some(p))).transpose()
+}
+
+/// Camera intrinsics on the wire (what a client sends with a depth image).
+pub fn camera_intrinsics(k: &CameraIntrinsics) -> pb::CameraIntrinsics {
+    pb::CameraIntrinsics {
+        width: k.width,
+        height: k.height,
+        fx: k.fx,
+        fy: k.fy,
+        cx: k.cx,
+        cy: k.cy,
+    }
 }
 
 /// A domain pose on the wire.

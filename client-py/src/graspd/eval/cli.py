@@ -84,8 +84,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="perception noise (depth scale, planned pose and width) and "
                           "action-timing noise")
     pol.add_argument("--distractors", type=int, nargs=2, default=[0, 0], metavar=("MIN", "MAX"))
-    pol.add_argument("--rpc", choices=["stream", "step", "local"], default="stream",
-                     help="actions from StreamPolicy, StepPolicy, or the TorchScript file here")
+    pol.add_argument("--rpc", choices=["stream", "step", "local", "scripted"], default="stream",
+                     help="actions from StreamPolicy, StepPolicy, the TorchScript file here, or "
+                          "the scripted executor the demonstrations come from (a baseline)")
     pol.add_argument("--no-open-loop", action="store_true",
                      help="skip the paired open-loop executor")
     pol.add_argument("--server-binary", type=Path, default=None)

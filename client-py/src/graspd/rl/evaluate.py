@@ -35,7 +35,7 @@ import numpy.typing as npt
 from graspd.client import Client
 from graspd.rl.env import ACTION_DIM, GraspLiftEnv
 
-__all__ = ["EVAL_SEEDS", "local_policy", "main", "run_episodes", "server_policy"]
+__all__ = ["EVAL_SEEDS", "local_policy", "main", "per_episode", "run_episodes", "server_policy"]
 
 EVAL_SEEDS = range(10_000, 10_100)
 Policy = Callable[[npt.NDArray[np.float32]], npt.NDArray[np.float32]]
@@ -67,6 +67,25 @@ def server_policy(client: Client, model: str = "grasp_lift") -> Policy:
     return act
 
 
+def per_episode(
+    act: Policy | None, sessions: Callable[[], AbstractContextManager[Policy]] | None
+) -> Callable[[], AbstractContextManager[Policy]]:
+    """What an evaluation opens for each episode: a new session, or ``act`` itself (exactly one
+    of the two must be given)."""
+    if sessions is not None:
+        if act is not None:
+            raise ValueError("give act or sessions, not both")
+        return sessions
+    if act is None:
+        raise ValueError("give act or sessions")
+    every = act
+
+    def same() -> AbstractContextManager[Policy]:
+        return nullcontext(every)
+
+    return same
+
+
 def run_episodes(
     act: Policy | None = None,
     seeds: range | list[int] = EVAL_SEEDS,
@@ -76,15 +95,7 @@ def run_episodes(
     """Runs one episode per seed with the actions of ``act``, or of a new session per episode
     (``sessions``, e.g. :meth:`graspd.Client.policy_session` for one StreamPolicy stream each,
     closed when its episode ends)."""
-    if sessions is None:
-        if act is None:
-            raise ValueError("give act or sessions")
-        every = act
-
-        def sessions() -> AbstractContextManager[Policy]:
-            return nullcontext(every)
-    elif act is not None:
-        raise ValueError("give act or sessions, not both")
+    sessions = per_episode(act, sessions)
     env = GraspLiftEnv()
     wins, lengths, steps = 0, [], 0
     t0 = time.monotonic()

@@ -68,7 +68,13 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from graspd.sim.camera import D435Options, DepthFrame, SimulatedD435, sample_camera_pose
-from graspd.sim.hand import FINGER_JOINTS, MAX_WIDTH, FrankaHand, world_from_hand_of_tcp
+from graspd.sim.hand import (
+    FINGER_JOINTS,
+    HAND_TCP_Z,
+    MAX_WIDTH,
+    FrankaHand,
+    world_from_hand_of_tcp,
+)
 from graspd.sim.objects import ObjectSpec, PrimitiveKind, hard_set, object_specs
 from graspd.sim.scene import TABLE_TOP_Z, Scene, make_scene
 
@@ -109,6 +115,8 @@ DROP_AFTER = 0.03
 #: Where the hand target may go (world, m): the table's middle, up to 40 cm above it.
 WORKSPACE_LO = np.array([-0.3, -0.3, TABLE_TOP_Z])
 WORKSPACE_HI = np.array([0.3, 0.3, TABLE_TOP_Z + 0.4])
+_HAND_FROM_TCP = np.eye(4)
+_HAND_FROM_TCP[2, 3] = HAND_TCP_Z
 #: The region PlanGrasps is asked to plan in (as the grasp protocol does).
 PLAN_WORKSPACE = ((-0.3, -0.3, -0.05), (0.3, 0.3, 0.4))
 #: Procedural shapes of training: the hard set's boxes, cylinders and spheres of these seeds.
@@ -433,9 +441,7 @@ class PickEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         return self.episode.scene
 
     def _tcp(self) -> FloatArray:
-        hand = self.hand.world_from_hand()
-        tcp_from_hand = world_from_hand_of_tcp(np.eye(4))
-        out: FloatArray = hand @ np.linalg.inv(tcp_from_hand)
+        out: FloatArray = self.hand.world_from_hand() @ _HAND_FROM_TCP
         return out
 
     def _contacts(self) -> tuple[bool, bool]:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from contextlib import AbstractContextManager, nullcontext
+from contextlib import AbstractContextManager
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -24,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from graspd.eval.stats import newcombe_paired, wilson
+from graspd.rl.evaluate import local_policy, per_episode, server_policy
 from graspd.rl.pick import (
     ACTION_DIM,
     PickConfig,
@@ -31,6 +32,7 @@ from graspd.rl.pick import (
     Planner,
     episode_seed_of,
     object_set,
+    scripted_pick_action,
     setup_episode,
 )
 
@@ -56,15 +58,7 @@ def run_closed_loop(act: Policy | None, config: PickConfig, planner: Planner,
                     sessions: Callable[[], AbstractContextManager[Policy]] | None = None,
                     ) -> dict[str, Any]:
     """One episode per seed with the actions of ``act`` (or of a new session per episode)."""
-    if (act is None) == (sessions is None):
-        raise ValueError("give act or sessions")
-    if sessions is None:
-        every = act
-
-        def sessions() -> AbstractContextManager[Policy]:
-            assert every is not None
-            return nullcontext(every)
-
+    sessions = per_episode(act, sessions)
     env = PickEnv(config, planner=planner)
     outcomes: list[bool] = []
     lengths: list[int] = []
@@ -174,10 +168,11 @@ def evaluate_policy(*, manifest: Path, sets: Sequence[str], episodes: int, noise
                     ) -> list[dict[str, Any]]:
     """Evaluates the policy of ``manifest`` per object set. With ``rpc`` ``stream`` or
     ``step`` every action comes from the server (started on the manifest's folder unless
-    ``address``), which also plans the grasps; ``local`` runs the TorchScript file here."""
+    ``address``), which also plans the grasps; ``local`` runs the TorchScript file here;
+    ``scripted`` runs :func:`graspd.rl.pick.scripted_pick_action` instead of the policy (the
+    baseline its demonstrations come from)."""
     from graspd.client import Client
     from graspd.process import ServerProcess
-    from graspd.rl.evaluate import local_policy, server_policy
     from graspd.rl.pick import Observation, ServerPlanner
 
     info = read_manifest(manifest)
@@ -189,6 +184,9 @@ def evaluate_policy(*, manifest: Path, sets: Sequence[str], episodes: int, noise
 
     def run(client: Any) -> list[dict[str, Any]]:
         planner = ServerPlanner(client)
+        if rpc == "scripted":
+            return evaluate_sets(scripted_pick_action, config, planner, sets, episodes,
+                                 open_loop=open_loop, first_seed=first_seed)
         if rpc == "local":
             act = local_policy(manifest.parent / str(info["file"]))
             return evaluate_sets(act, config, planner, sets, episodes, open_loop=open_loop,

@@ -40,7 +40,7 @@ from graspd.rl.pick import (
     ServerPlanner,
     scripted_pick_action,
 )
-from graspd.rl.train import evaluate_policy_success
+from graspd.rl.train import add_transitions, evaluate_policy_success
 
 __all__ = ["ALGOS", "collect_demos", "main", "planner_context", "train"]
 
@@ -97,16 +97,6 @@ def collect_demos(config: PickConfig, planner: Planner, episodes: int, *, noise:
     finally:
         env.close()
     return rows
-
-
-def _fill_replay(model: Any, rows: list[tuple[Any, ...]]) -> None:
-    n = int(model.replay_buffer.n_envs)
-    for i in range(0, len(rows) - len(rows) % n, n):
-        chunk = rows[i : i + n]
-        model.replay_buffer.add(
-            np.stack([r[0] for r in chunk]), np.stack([r[1] for r in chunk]),
-            np.stack([r[2] for r in chunk]), np.array([r[3] for r in chunk]),
-            np.array([r[4] for r in chunk]), [{"TimeLimit.truncated": r[5]} for r in chunk])
 
 
 def _clone(model: Any, rows: list[tuple[Any, ...]], *, updates: int, seed: int) -> float:
@@ -179,7 +169,7 @@ def train(*, algo: str, config: PickConfig, planner: Planner, run: Path = DEFAUL
                              seed=TRAIN_SEED_BASE + 500_000 + seed * 1000)
         demo_steps = len(rows)
         if algo == "sac":
-            _fill_replay(model, rows)
+            add_transitions(model, rows)
         else:
             clone_nll = _clone(model, rows, updates=3000, seed=seed)
     setup_wall = time.monotonic() - t_start

@@ -26,7 +26,8 @@ import torch
 
 from graspd.rl.env import GraspLiftEnv, scripted_action
 
-__all__ = ["evaluate_policy_success", "fill_demos", "main", "make_vec_env", "train"]
+__all__ = ["add_transitions", "evaluate_policy_success", "fill_demos", "main", "make_vec_env",
+           "train"]
 
 DEFAULT_RUN = Path("/tmp/graspd-rl/grasp_lift")
 #: Seeds the training-time evaluation uses (the reported evaluation uses 10_000-10_099).
@@ -60,8 +61,17 @@ def fill_demos(model: Any, episodes: int, *, noise: float, seed: int) -> int:
             done = terminated or truncated
             rows.append((obs, nxt, action, reward, terminated, truncated and not terminated))
             obs = nxt
-    # The buffer stores one row per vectorised env; each row keeps its own next observation,
-    # so transitions from different episodes can share an insertion.
+    env.close()
+    return add_transitions(model, rows)
+
+
+def add_transitions(model: Any, rows: list[tuple[Any, ...]]) -> int:
+    """Adds ``(obs, next_obs, action, reward, terminated, truncated)`` rows to an off-policy
+    model's replay buffer; returns how many went in (a multiple of its environments).
+
+    The buffer stores one row per vectorised env; each row keeps its own next observation, so
+    transitions from different episodes can share an insertion.
+    """
     n = int(model.replay_buffer.n_envs)
     steps = len(rows) - len(rows) % n
     for i in range(0, steps, n):
@@ -71,7 +81,6 @@ def fill_demos(model: Any, episodes: int, *, noise: float, seed: int) -> int:
             np.stack([r[2] for r in chunk]), np.array([r[3] for r in chunk]),
             np.array([r[4] for r in chunk]), [{"TimeLimit.truncated": r[5]} for r in chunk],
         )  # fmt: skip
-    env.close()
     return steps
 
 

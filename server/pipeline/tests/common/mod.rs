@@ -4,8 +4,7 @@
 use std::sync::Arc;
 
 use bytes::Bytes;
-use graspd_perception::CameraIntrinsics;
-use graspd_perception::synthetic::{Primitive, SyntheticScene, look_at};
+use graspd_perception::synthetic::{Primitive, SyntheticScene};
 use graspd_pipeline::{
     Frame, GraspSettings, GripperChoice, MotionSettings, Observer, PerceptionSettings, Pipeline,
     PlanRequest, RobotRegistry, Scorers, Unobserved,
@@ -33,21 +32,7 @@ pub fn scene_from(
     target: &Point3<f64>,
     primitives: Vec<Primitive>,
 ) -> SyntheticScene {
-    SyntheticScene {
-        intrinsics: CameraIntrinsics {
-            width: 640,
-            height: 480,
-            fx: 385.0,
-            fy: 385.0,
-            cx: 320.0,
-            cy: 240.0,
-        },
-        world_from_camera: look_at(eye, target),
-        primitives,
-        max_range: 3.0,
-        noise: true,
-        seed: 3,
-    }
+    SyntheticScene::d435_at(eye, target, primitives, 3)
 }
 
 /// The frame `scene` renders, as a uint16 depth image.

@@ -5,11 +5,10 @@
 
 use anyhow::{Context as _, bail};
 use bytes::Bytes;
-use graspd::rpc::convert::pose;
+use graspd::rpc::convert::{camera_intrinsics, pose};
 use graspd::rpc::pb;
 use graspd::rpc::pb::grasp_planner_client::GraspPlannerClient;
-use graspd_perception::CameraIntrinsics;
-use graspd_perception::synthetic::{Primitive, SyntheticScene, look_at};
+use graspd_perception::synthetic::{Primitive, SyntheticScene};
 use nalgebra::Point3;
 use rand::{Rng as _, SeedableRng as _};
 use rand_chacha::ChaCha8Rng;
@@ -239,21 +238,7 @@ fn scene(rng: &mut ChaCha8Rng, seed: u64) -> SyntheticScene {
     let azimuth = rng.random_range(0.0..std::f64::consts::TAU);
     let reach = height / tilt.tan();
     let eye = Point3::new(reach * azimuth.sin(), -reach * azimuth.cos(), height);
-    SyntheticScene {
-        intrinsics: CameraIntrinsics {
-            width: 640,
-            height: 480,
-            fx: 385.0,
-            fy: 385.0,
-            cx: 320.0,
-            cy: 240.0,
-        },
-        world_from_camera: look_at(&eye, &Point3::origin()),
-        primitives,
-        max_range: 3.0,
-        noise: true,
-        seed,
-    }
+    SyntheticScene::d435_at(&eye, &Point3::origin(), primitives, seed)
 }
 
 /// A full-frame PlanGrasps request: the rendered depth image (uint16 millimetres), its
@@ -264,14 +249,7 @@ fn plan_request(rng: &mut ChaCha8Rng, seed: u64) -> pb::PlanGraspsRequest {
     let depth = scene.render().uint16_millimetres();
     pb::PlanGraspsRequest {
         input: Some(pb::plan_grasps_request::Input::DepthImage(pb::DepthImage {
-            intrinsics: Some(pb::CameraIntrinsics {
-                width: k.width,
-                height: k.height,
-                fx: k.fx,
-                fy: k.fy,
-                cx: k.cx,
-                cy: k.cy,
-            }),
+            intrinsics: Some(camera_intrinsics(&k)),
             encoding: i32::from(pb::DepthEncoding::Uint16),
             data: Bytes::from(depth),
             depth_scale: 0.001,
