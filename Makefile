@@ -13,7 +13,7 @@ export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export GRASPD_BIN ?= $(CURDIR)/target/debug/graspd
 CARGO ?= cargo
 
-.PHONY: help venv build release proto demo test test-rust test-python lint fmt fuzz bench bench-ik bench-plan bench-plan-instructions bench-rpc bench-policy bench-load train-policy rl-compare train-pick-policy grasp-data train-grasp-model clean deploy-up deploy-down deploy-test deploy-validate
+.PHONY: help venv build release proto demo test test-rust test-python lint fmt fuzz bench bench-ik bench-plan bench-plan-instructions bench-rpc bench-policy bench-load soak train-policy rl-compare train-pick-policy grasp-data train-grasp-model clean deploy-up deploy-down deploy-test deploy-validate
 
 help:
 	@echo "make demo     start a server, query it, stop it"
@@ -31,6 +31,7 @@ help:
 	@echo "make deploy-test   compose from nothing: balancing, shared robots, kill and rolling restart under load"
 	@echo "make deploy-validate  Kubernetes manifests (offline schemas), compose and balancer checks"
 	@echo "make bench-load    open-loop load (SolveIK, StepPolicy, PlanGrasps) on a loopback server"
+	@echo "make soak          10-minute soaks: steady SolveIK, then valid calls mixed with faults"
 
 $(STAMP): client-py/requirements.txt client-py/pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -163,6 +164,16 @@ bench-load: release
 	  --duration $(LOAD_DURATION); \
 	$(LOAD) --mix plan=1 --steps 4,6,8,10,12 --duration $(LOAD_PLAN_DURATION) --settle 3 \
 	  --max-in-flight 64 --timeout 5
+
+# Soaks (README "Load testing"): SOAK_MINUTES minutes each on a fresh release server, steady
+# SolveIK at half the peak rate, then valid calls mixed with malformed, oversized and
+# disconnecting ones; each fails the target when one of its checks does.
+SOAK_MINUTES ?= 10
+soak: release
+	$(PY) -m graspd.soak steady --minutes $(SOAK_MINUTES) --json-out target/soak-steady.json \
+	  --log target/soak-steady-server.log
+	$(PY) -m graspd.soak faults --minutes $(SOAK_MINUTES) --json-out target/soak-faults.json \
+	  --log target/soak-faults-server.log
 
 # Retrain the shipped GraspLift policy from scratch (SAC, ~5 min on 2 cores) and export it.
 train-policy: $(STAMP)

@@ -71,6 +71,9 @@ pub struct Config {
     pub device: DeviceChoice,
     /// libtorch's intra-op threads on the CPU (small models answer fastest on one).
     pub torch_threads: usize,
+    /// Rows of one batched policy forward pass: StepPolicy calls that arrive while a pass of
+    /// their policy runs share the next one, up to this many rows (0 or 1: every call alone).
+    pub policy_batch_rows: usize,
     /// Hold the CPU latency limit at 0 µs while serving (Linux `/dev/cpu_dma_latency`): idle
     /// cores poll instead of sleeping, so a call on an idle machine starts on a warm core.
     /// Costs an always-busy core; needs root or write access to the device.
@@ -114,6 +117,9 @@ fn default_heavy_limit() -> usize {
 /// The message size limit the service is designed for: large full-frame clouds fit.
 pub const DEFAULT_MAX_MESSAGE_BYTES: usize = 64 * 1024 * 1024;
 
+/// Default rows of one batched policy forward pass ([`Config::policy_batch_rows`]).
+pub const DEFAULT_POLICY_BATCH_ROWS: usize = 256;
+
 impl Default for Config {
     fn default() -> Self {
         Self {
@@ -131,6 +137,7 @@ impl Default for Config {
             grasp_model: String::new(),
             device: DeviceChoice::Auto,
             torch_threads: 1,
+            policy_batch_rows: DEFAULT_POLICY_BATCH_ROWS,
             low_latency: false,
             log_format: LogFormat::Text,
             log_level: "info".to_owned(),
@@ -210,6 +217,9 @@ impl Config {
         }
         if self.torch_threads == 0 || self.torch_threads > 256 {
             return Err(invalid("torch_threads", "must be between 1 and 256"));
+        }
+        if self.policy_batch_rows > 65_536 {
+            return Err(invalid("policy_batch_rows", "must be at most 65536"));
         }
         if self.concurrency_limit == 0 {
             return Err(invalid("concurrency_limit", "must be at least 1"));

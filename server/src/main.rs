@@ -94,6 +94,10 @@ struct ServeArgs {
     /// libtorch CPU threads.
     #[arg(long, env = "GRASPD_TORCH_THREADS")]
     torch_threads: Option<usize>,
+    /// Rows of one batched policy forward pass (StepPolicy calls arriving during a pass share
+    /// the next); 0 or 1: every call alone.
+    #[arg(long, env = "GRASPD_POLICY_BATCH_ROWS")]
+    policy_batch_rows: Option<usize>,
     /// Hold the CPU latency limit at 0 µs while serving (`/dev/cpu_dma_latency`): idle cores
     /// poll, so calls on an idle machine start at once. Needs root.
     #[arg(long, env = "GRASPD_LOW_LATENCY", num_args = 0..=1, default_missing_value = "true",
@@ -198,6 +202,7 @@ impl ServeArgs {
             grasp_model,
             device,
             torch_threads,
+            policy_batch_rows,
             low_latency,
             log_format,
             log_level,

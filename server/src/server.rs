@@ -299,7 +299,8 @@ fn planner(config: &Config) -> anyhow::Result<(Planner, Arc<Inspector>, Reloadab
         device,
         Some(config.grasp_model.clone()).filter(|n| !n.is_empty()),
     ));
-    let planner = Planner::new(Arc::clone(&served), pipeline.clone(), config.limits);
+    let planner = Planner::new(Arc::clone(&served), pipeline.clone(), config.limits)
+        .with_policy_batch_rows(config.policy_batch_rows);
     Ok((planner, inspector, (served, pipeline)))
 }
 

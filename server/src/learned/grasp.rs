@@ -125,6 +125,7 @@ mod tests {
             manifest_text,
             manifest_path: dir().join("nan.toml"),
             model,
+            batcher: crate::learned::batch::Batcher::default(),
         }));
         let err = scorer.score(&vec![1.0; FEATURE_LEN], 1).unwrap_err();
         assert!(err.contains("not a probability"), "{err}");

@@ -2,6 +2,7 @@
 //! choice, loading TorchScript files and their manifests, and running batched forward passes on
 //! row-major `f32` data.
 
+pub mod batch;
 pub mod grasp;
 mod manifest;
 pub mod model;

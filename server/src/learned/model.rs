@@ -108,6 +108,8 @@ pub struct LoadedModel {
     pub manifest_path: PathBuf,
     /// The module.
     pub model: TorchModel,
+    /// Calls waiting for the forward pass in progress ([`LoadedModel::act_batched`]).
+    pub batcher: super::batch::Batcher,
 }
 
 /// A model the registry found and did not load, and why.
@@ -198,6 +200,7 @@ impl ModelRegistry {
             manifest_text,
             manifest_path: path.to_owned(),
             model,
+            batcher: super::batch::Batcher::default(),
         })
     }
 

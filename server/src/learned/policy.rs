@@ -58,6 +58,37 @@ impl LoadedModel {
         observations: &[f32],
         rows: usize,
     ) -> Result<Actions, LearnedError> {
+        self.check_observations(field, observations, rows)?;
+        let manifest = &self.manifest;
+        let cols = manifest.input_dim;
+        let start = Instant::now();
+        let (mut values, dim) = self.model.forward(field, observations, rows, cols)?;
+        let inference = start.elapsed();
+        if dim != manifest.output_dim {
+            return Err(LearnedError::Output {
+                model: manifest.name.clone(),
+                got: dim,
+                expected: manifest.output_dim,
+            });
+        }
+        self.clamp(&mut values);
+        Ok(Actions {
+            values,
+            dim,
+            inference,
+        })
+    }
+
+    /// Checks `rows` observations (row-major, from request field `field`) against the manifest.
+    ///
+    /// # Errors
+    /// [`LearnedError::Invalid`] for the wrong number of values or a non-finite one.
+    pub fn check_observations(
+        &self,
+        field: &'static str,
+        observations: &[f32],
+        rows: usize,
+    ) -> Result<(), LearnedError> {
         let manifest = &self.manifest;
         let cols = manifest.input_dim;
         if observations.len() != rows * cols {
@@ -81,22 +112,7 @@ impl LoadedModel {
                 problem: format!("value {i} is {v}"),
             });
         }
-        let start = Instant::now();
-        let (mut values, dim) = self.model.forward(field, observations, rows, cols)?;
-        let inference = start.elapsed();
-        if dim != manifest.output_dim {
-            return Err(LearnedError::Output {
-                model: manifest.name.clone(),
-                got: dim,
-                expected: manifest.output_dim,
-            });
-        }
-        self.clamp(&mut values);
-        Ok(Actions {
-            values,
-            dim,
-            inference,
-        })
+        Ok(())
     }
 
     /// Clamps each action value to the manifest's bounds for its column, when it has bounds.

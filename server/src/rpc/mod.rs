@@ -43,17 +43,28 @@ pub struct Planner {
     models: Arc<ServedModels>,
     pipeline: Pipeline,
     limits: Limits,
+    policy_batch_rows: usize,
 }
 
 impl Planner {
     /// A planner serving these models, planning grasps through `pipeline`, refusing calls past
-    /// `limits`.
+    /// `limits`; StepPolicy calls are batched up to [`DEFAULT_POLICY_BATCH_ROWS`] rows a pass.
     pub fn new(models: Arc<ServedModels>, pipeline: Pipeline, limits: Limits) -> Self {
         Self {
             models,
             pipeline,
             limits,
+            policy_batch_rows: crate::config::DEFAULT_POLICY_BATCH_ROWS,
         }
+    }
+
+    /// StepPolicy calls that arrive during a policy's forward pass share its next one, up to
+    /// `rows` rows ([`LoadedModel::act_batched`](crate::learned::LoadedModel::act_batched));
+    /// 0 or 1: each call runs alone.
+    #[must_use]
+    pub fn with_policy_batch_rows(mut self, rows: usize) -> Self {
+        self.policy_batch_rows = rows;
+        self
     }
 
     fn robots(&self) -> &Arc<RobotRegistry> {
@@ -116,10 +127,14 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
         &self,
         request: Request<pb::StepPolicyRequest>,
     ) -> Result<Response<pb::StepPolicyResponse>, Status> {
-        Ok(Response::new(policy::step_policy(
-            &self.models.current(),
-            request.get_ref(),
-        )?))
+        Ok(Response::new(
+            policy::step_policy(
+                &self.models.current(),
+                request.into_inner(),
+                self.policy_batch_rows,
+            )
+            .await?,
+        ))
     }
 
     type StreamPolicyStream = policy::PolicySession;

@@ -14,13 +14,16 @@ use super::status::{ApiError, invalid};
 use crate::learned::{LoadedModel, ModelRegistry};
 
 /// StepPolicy: a batch of observations (`batch_size` rows, 0 meaning 1) → actions.
-pub fn step_policy(
+pub async fn step_policy(
     models: &ModelRegistry,
-    request: &pb::StepPolicyRequest,
+    request: pb::StepPolicyRequest,
+    batch_rows: usize,
 ) -> Result<pb::StepPolicyResponse, ApiError> {
     let model = models.policy(&request.model)?;
     let rows = request.batch_size.max(1) as usize;
-    let actions = model.act("observations", &request.observations, rows)?;
+    let actions = model
+        .act_batched("observations", request.observations, rows, batch_rows)
+        .await?;
     Ok(pb::StepPolicyResponse {
         inference_us: micros(actions.inference),
         batch_size: u32::try_from(rows).unwrap_or(u32::MAX),

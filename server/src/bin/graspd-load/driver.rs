@@ -7,7 +7,8 @@
 //! the runtime's millisecond timer: calls due within one tick go out together, and how late each
 //! went out is measured (`send_lag`). Calls beyond the in-flight cap are not sent and are
 //! counted; when sending ends, calls in flight get the drain timeout, and what is still out then
-//! is counted as unfinished.
+//! is counted as unfinished. A `disconnect` fault opens a connection of its own, sends a full
+//! frame on it and closes it after its cut time, as a client that goes away mid-call does.
 
 use std::future::Future;
 use std::sync::Arc;
@@ -20,10 +21,10 @@ use futures_util::{FutureExt as _, StreamExt as _};
 use graspd::rpc::pb::grasp_planner_client::GraspPlannerClient;
 use hdrhistogram::Histogram;
 use tokio::sync::{OwnedSemaphorePermit, Semaphore};
-use tonic::transport::Channel;
+use tonic::transport::{Channel, Endpoint};
 
 use crate::ledger::{Key, Ledger};
-use crate::mix::{Mix, Rpc};
+use crate::mix::{KINDS, Mix, Rpc};
 use crate::outcome::{Outcome, UNFINISHED};
 use crate::schedule::{Phase, Schedule};
 use crate::tally::Tally;
@@ -49,6 +50,8 @@ pub struct Settings {
     pub server_pid: Option<u32>,
     /// Print a progress line to stderr every second.
     pub progress: bool,
+    /// The server's URI, for the connections `disconnect` faults open of their own.
+    pub uri: String,
 }
 
 /// What one phase of the run came to.
@@ -59,11 +62,11 @@ pub struct PhaseReport {
     /// When it started.
     pub started: Instant,
     /// Calls scheduled, by RPC ([`Rpc::index`]).
-    pub scheduled: [u64; 3],
+    pub scheduled: [u64; KINDS],
     /// Calls sent (scheduled less those refused by the cap), by RPC.
-    pub sent: [u64; 3],
+    pub sent: [u64; KINDS],
     /// Every scheduled call's end, by RPC.
-    pub tallies: [Tally; 3],
+    pub tallies: [Tally; KINDS],
     /// How late calls were sent after their due time, microseconds.
     pub send_lag_us: Histogram<u64>,
     /// The server's resident memory at the phase's start and end, MiB.
@@ -275,8 +278,10 @@ fn call_future(
     shared: &Shared,
 ) -> impl Future<Output = Finished> + use<> {
     let timeout = shared.settings.call_timeout;
+    let uri = shared.settings.uri.clone();
     async move {
         let outcome = match call {
+            Some(Call::Disconnect(request, cut)) => disconnect(&uri, *request, cut, timeout).await,
             Some(call) => send(client, call, timeout).await,
             None => Outcome::Status(tonic::Code::Internal),
         };
@@ -303,6 +308,7 @@ async fn send(mut client: Client, call: Call, timeout: Duration) -> Outcome {
             Call::SolveIk(r) => client.solve_ik(request(r, timeout)).await.map(drop),
             Call::PlanGrasps(r) => client.plan_grasps(request(*r, timeout)).await.map(drop),
             Call::StepPolicy(r) => client.step_policy(request(r, timeout)).await.map(drop),
+            Call::Disconnect(r, _) => client.plan_grasps(request(*r, timeout)).await.map(drop),
         }
     };
     match tokio::time::timeout(timeout, answer).await {
@@ -310,6 +316,33 @@ async fn send(mut client: Client, call: Call, timeout: Duration) -> Outcome {
         Ok(Ok(())) => Outcome::Ok,
         Ok(Err(status)) => Outcome::Status(status.code()),
     }
+}
+
+/// A PlanGrasps on a new connection, dropped with the connection after `cut` unless answered
+/// first. A connection that cannot be opened counts as UNAVAILABLE.
+async fn disconnect(
+    uri: &str,
+    request: graspd::rpc::pb::PlanGraspsRequest,
+    cut: Duration,
+    timeout: Duration,
+) -> Outcome {
+    let Ok(endpoint) = Endpoint::from_shared(uri.to_owned()) else {
+        return Outcome::Status(tonic::Code::InvalidArgument);
+    };
+    let Ok(channel) = endpoint
+        .connect_timeout(timeout)
+        .tcp_nodelay(true)
+        .connect()
+        .await
+    else {
+        return Outcome::Status(tonic::Code::Unavailable);
+    };
+    let client = Client::new(channel);
+    let call = send(client, Call::PlanGrasps(Box::new(request)), timeout);
+    // Dropping the call drops the last handle on the channel: its connection closes.
+    tokio::time::timeout(cut, call)
+        .await
+        .unwrap_or(Outcome::Disconnected)
 }
 
 /// What the phase clock read around one phase.

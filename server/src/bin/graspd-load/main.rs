@@ -57,8 +57,10 @@ struct Cli {
     /// loopback (rows say target=compose). The loopback rule still holds.
     #[arg(long, alias = "allow-compose")]
     compose: bool,
-    /// RPC weights: ik (SolveIK, one target), plan (PlanGrasps, full D435 frame), policy
-    /// (StepPolicy, one observation).
+    /// Call weights: ik (SolveIK, one target), plan (PlanGrasps, full D435 frame), policy
+    /// (StepPolicy, one observation); and the faults of a soak: invalid (malformed requests of
+    /// every RPC), oversized (past the server's default limits), disconnect (a full frame on a
+    /// connection of its own, closed after 1-40 ms).
     #[arg(long, default_value = "ik=1,plan=0,policy=0")]
     mix: Mix,
     /// Steady offered rate, calls per second, all RPCs together.
@@ -179,6 +181,7 @@ fn plan(cli: &Cli) -> anyhow::Result<(Schedule, Settings)> {
         drain: seconds("drain", cli.drain)?,
         server_pid: cli.server_pid,
         progress: !cli.quiet,
+        uri: String::new(),
     };
     Ok((schedule, settings))
 }
@@ -204,7 +207,10 @@ async fn connect(uri: &str, n: usize, buffer: usize) -> anyhow::Result<Vec<Clien
 /// One call of every RPC the mix sends, before the clock starts: a workload the server refuses
 /// stops the run here with the server's message, not as a million errors.
 async fn probe(client: &Client, workload: &Workload, mix: &Mix) -> anyhow::Result<()> {
-    for rpc in Rpc::ALL.into_iter().filter(|&rpc| mix.sends(rpc)) {
+    for rpc in Rpc::ALL
+        .into_iter()
+        .filter(|&rpc| mix.sends(rpc) && !rpc.is_fault())
+    {
         let Some(call) = workload.call(rpc, 0) else {
             bail!("no {} request was prepared", rpc.method());
         };
@@ -213,6 +219,7 @@ async fn probe(client: &Client, workload: &Workload, mix: &Mix) -> anyhow::Resul
             workload::Call::SolveIk(r) => client.solve_ik(r).await.map(drop),
             workload::Call::PlanGrasps(r) => client.plan_grasps(*r).await.map(drop),
             workload::Call::StepPolicy(r) => client.step_policy(r).await.map(drop),
+            workload::Call::Disconnect(..) => continue,
         };
         answer.map_err(|status| {
             anyhow::anyhow!(
@@ -233,7 +240,8 @@ async fn load(cli: Cli, client_threads: usize) -> anyhow::Result<()> {
         TargetKind::Loopback
     };
     let target = target::parse(&cli.target, kind).context("--target")?;
-    let (schedule, settings) = plan(&cli)?;
+    let (schedule, mut settings) = plan(&cli)?;
+    settings.uri = target.uri();
     let clients = connect(&target.uri(), cli.connections, cli.max_in_flight).await?;
     let first = clients.first().context("no connection")?;
     let spec = WorkloadSpec {

@@ -1,5 +1,7 @@
 //! The call mix: which RPCs the run sends and in what proportion (`ik=1,plan=0,policy=0`), and
-//! the seeded draw that picks each call's RPC.
+//! the seeded draw that picks each call's RPC. Besides the three RPCs a mix may hold faults, for
+//! soaks: `invalid` (malformed requests of every RPC), `oversized` (requests past the server's
+//! limits) and `disconnect` (a PlanGrasps on a connection of its own, closed mid-call).
 
 use std::fmt;
 use std::str::FromStr;
@@ -13,11 +15,27 @@ pub enum Rpc {
     PlanGrasps,
     /// StepPolicy, one observation per call.
     StepPolicy,
+    /// A malformed request (of any RPC) the server must refuse as the client's fault.
+    Invalid,
+    /// A request past one of the server's limits (IK batch, image pixels, message size).
+    Oversized,
+    /// A full-frame PlanGrasps on a connection of its own that the client closes mid-call.
+    Disconnect,
 }
 
+/// How many kinds of call a mix has.
+pub const KINDS: usize = 6;
+
 impl Rpc {
-    /// Every RPC, in the order rows are printed.
-    pub const ALL: [Self; 3] = [Self::SolveIk, Self::PlanGrasps, Self::StepPolicy];
+    /// Every kind of call, in the order rows are printed.
+    pub const ALL: [Self; KINDS] = [
+        Self::SolveIk,
+        Self::PlanGrasps,
+        Self::StepPolicy,
+        Self::Invalid,
+        Self::Oversized,
+        Self::Disconnect,
+    ];
 
     /// The key of `--mix`.
     pub fn key(self) -> &'static str {
@@ -25,7 +43,15 @@ impl Rpc {
             Self::SolveIk => "ik",
             Self::PlanGrasps => "plan",
             Self::StepPolicy => "policy",
+            Self::Invalid => "invalid",
+            Self::Oversized => "oversized",
+            Self::Disconnect => "disconnect",
         }
+    }
+
+    /// Whether this kind is a fault a soak sends on purpose (its calls are meant to fail).
+    pub fn is_fault(self) -> bool {
+        matches!(self, Self::Invalid | Self::Oversized | Self::Disconnect)
     }
 
     /// The method's name in the service.
@@ -34,6 +60,9 @@ impl Rpc {
             Self::SolveIk => "SolveIK",
             Self::PlanGrasps => "PlanGrasps",
             Self::StepPolicy => "StepPolicy",
+            Self::Invalid => "invalid",
+            Self::Oversized => "oversized",
+            Self::Disconnect => "disconnect",
         }
     }
 
@@ -43,6 +72,9 @@ impl Rpc {
             Self::SolveIk => 0,
             Self::PlanGrasps => 1,
             Self::StepPolicy => 2,
+            Self::Invalid => 3,
+            Self::Oversized => 4,
+            Self::Disconnect => 5,
         }
     }
 }
@@ -50,7 +82,7 @@ impl Rpc {
 /// Relative weights of the RPCs; at least one is positive.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mix {
-    weights: [f64; 3],
+    weights: [f64; KINDS],
 }
 
 impl Mix {
@@ -112,9 +144,10 @@ impl fmt::Display for Mix {
 impl FromStr for Mix {
     type Err = String;
 
-    /// `key=weight` pairs separated by commas; keys `ik`, `plan`, `policy`; missing keys weigh 0.
+    /// `key=weight` pairs separated by commas; keys `ik`, `plan`, `policy`, `invalid`,
+    /// `oversized`, `disconnect`; missing keys weigh 0.
     fn from_str(text: &str) -> Result<Self, Self::Err> {
-        let mut weights = [0.0; 3];
+        let mut weights = [0.0; KINDS];
         for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             let (key, value) = part
                 .split_once('=')
@@ -122,7 +155,12 @@ impl FromStr for Mix {
             let rpc = Rpc::ALL
                 .into_iter()
                 .find(|rpc| rpc.key() == key.trim())
-                .ok_or_else(|| format!("unknown RPC `{}` (ik, plan, policy)", key.trim()))?;
+                .ok_or_else(|| {
+                    format!(
+                        "unknown call kind `{}` (ik, plan, policy, invalid, oversized, disconnect)",
+                        key.trim()
+                    )
+                })?;
             let weight: f64 = value
                 .trim()
                 .parse()
@@ -137,6 +175,12 @@ impl FromStr for Mix {
         if weights.iter().all(|&w| w <= 0.0) {
             return Err("every weight is 0: nothing to send".to_owned());
         }
+        if Rpc::ALL
+            .iter()
+            .all(|rpc| rpc.is_fault() || weights.get(rpc.index()).is_none_or(|&w| w <= 0.0))
+        {
+            return Err("a mix of faults alone: give ik, plan or policy a weight too".to_owned());
+        }
         Ok(Self { weights })
     }
 }
@@ -148,13 +192,25 @@ mod tests {
     #[test]
     fn parses_weights_and_prints_them_back() {
         let mix: Mix = "ik=3, policy=1".parse().unwrap();
-        assert_eq!(mix.to_string(), "ik=3,plan=0,policy=1");
+        assert_eq!(
+            mix.to_string(),
+            "ik=3,plan=0,policy=1,invalid=0,oversized=0,disconnect=0"
+        );
         assert!(mix.sends(Rpc::SolveIk) && !mix.sends(Rpc::PlanGrasps));
     }
 
     #[test]
     fn refuses_bad_mixes() {
-        for bad in ["", "ik=0", "ik", "grasp=1", "ik=-1", "ik=x", "ik=inf"] {
+        for bad in [
+            "",
+            "ik=0",
+            "ik",
+            "grasp=1",
+            "ik=-1",
+            "ik=x",
+            "ik=inf",
+            "invalid=1,disconnect=1",
+        ] {
             assert!(bad.parse::<Mix>().is_err(), "{bad}");
         }
     }
@@ -162,7 +218,7 @@ mod tests {
     #[test]
     fn draws_in_proportion_to_weights() {
         let mix: Mix = "ik=3,plan=0,policy=1".parse().unwrap();
-        let mut counts = [0_u32; 3];
+        let mut counts = [0_u32; KINDS];
         for i in 0..40_000 {
             counts[mix.pick(7, i).index()] += 1;
         }
@@ -173,5 +229,16 @@ mod tests {
         assert_eq!(counts[Rpc::PlanGrasps.index()], 0);
         let ik = f64::from(counts[Rpc::SolveIk.index()]) / 40_000.0;
         assert!((ik - 0.75).abs() < 0.01, "{ik}");
+    }
+
+    #[test]
+    fn faults_are_drawn_beside_rpcs() {
+        let mix: Mix = "ik=8,invalid=1,oversized=1".parse().unwrap();
+        assert!(mix.sends(Rpc::Invalid) && !mix.sends(Rpc::Disconnect));
+        let faults = (0..10_000)
+            .filter(|&i| mix.pick(3, i).is_fault())
+            .count();
+        assert!((1_700..2_300).contains(&faults), "{faults}");
+        assert!(Rpc::ALL.iter().enumerate().all(|(i, rpc)| rpc.index() == i));
     }
 }

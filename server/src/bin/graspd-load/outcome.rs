@@ -2,7 +2,8 @@
 //! canonical name (`UNAVAILABLE`, `RESOURCE_EXHAUSTED`, …), `DEADLINE_EXCEEDED` for a call the
 //! client gave up on, and two classes of the generator's own: `IN_FLIGHT_CAP` for a call not sent
 //! because `--max-in-flight` calls were already out, `UNFINISHED` for one still out when the
-//! drain timeout ended the run. No scheduled call goes uncounted.
+//! drain timeout ended the run, `DISCONNECTED` for a `disconnect` fault whose connection the
+//! client closed before an answer came. No scheduled call goes uncounted.
 
 use tonic::Code;
 
@@ -10,6 +11,8 @@ use tonic::Code;
 pub const IN_FLIGHT_CAP: &str = "IN_FLIGHT_CAP";
 /// A call still in flight when the drain timeout ran out.
 pub const UNFINISHED: &str = "UNFINISHED";
+/// A `disconnect` fault: the client closed its connection before the answer came, as meant.
+pub const DISCONNECTED: &str = "DISCONNECTED";
 
 /// The end of one scheduled call.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -24,6 +27,8 @@ pub enum Outcome {
     NotSent,
     /// Sent, and still out when the run ended.
     Unfinished,
+    /// Sent on a connection of its own that the client closed before the answer.
+    Disconnected,
 }
 
 impl Outcome {
@@ -35,6 +40,7 @@ impl Outcome {
             Self::TimedOut => Some(code_name(Code::DeadlineExceeded)),
             Self::NotSent => Some(IN_FLIGHT_CAP),
             Self::Unfinished => Some(UNFINISHED),
+            Self::Disconnected => Some(DISCONNECTED),
         }
     }
 }
@@ -66,6 +72,7 @@ mod tests {
         assert_eq!(Outcome::TimedOut.error_class(), Some("DEADLINE_EXCEEDED"));
         assert_eq!(Outcome::NotSent.error_class(), Some(IN_FLIGHT_CAP));
         assert_eq!(Outcome::Unfinished.error_class(), Some(UNFINISHED));
+        assert_eq!(Outcome::Disconnected.error_class(), Some(DISCONNECTED));
     }
 
     #[test]

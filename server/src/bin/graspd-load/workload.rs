@@ -2,6 +2,11 @@
 //! (the server's forward kinematics of random joint vectors within the robot's limits), random
 //! observations of the policy's size for StepPolicy, and full 640×480 D435-like depth frames of
 //! random boxes on a table for PlanGrasps. Each call takes the next prepared request in turn.
+//! The faults of a soak are prepared too: malformed requests of every RPC (`invalid`), requests
+//! past the server's default limits (`oversized`), and full frames whose connection the client
+//! closes after a few milliseconds (`disconnect`).
+
+use std::time::Duration;
 
 use anyhow::{Context as _, bail};
 use bytes::Bytes;
@@ -42,7 +47,17 @@ pub enum Call {
     PlanGrasps(Box<pb::PlanGraspsRequest>),
     /// A StepPolicy request.
     StepPolicy(pb::StepPolicyRequest),
+    /// A PlanGrasps request sent on a connection of its own, which the client closes after the
+    /// given time unless the answer came first.
+    Disconnect(Box<pb::PlanGraspsRequest>, Duration),
 }
+
+/// Pixels of the oversized depth image: past the default `max_image_pixels` (1 400 000).
+const OVERSIZED_PIXELS: (u32, u32) = (1600, 1000);
+/// IK targets of the oversized SolveIK: past the default `max_ik_targets` (4096).
+const OVERSIZED_TARGETS: usize = 5000;
+/// Bytes of the oversized cloud: past the default `max_message_bytes` (64 MiB).
+const OVERSIZED_MESSAGE_BYTES: usize = 66 << 20;
 
 /// The prepared requests of every RPC the mix sends.
 #[derive(Debug, Default)]
@@ -52,6 +67,8 @@ pub struct Workload {
     policy: String,
     observations: Vec<Vec<f32>>,
     frames: Vec<pb::PlanGraspsRequest>,
+    invalid: Vec<Call>,
+    oversized: Vec<Call>,
 }
 
 impl Workload {
@@ -73,10 +90,16 @@ impl Workload {
         if mix.sends(Rpc::StepPolicy) {
             workload.observations = observations(client, spec, &mut rng).await?;
         }
-        if mix.sends(Rpc::PlanGrasps) {
+        if mix.sends(Rpc::PlanGrasps) || mix.sends(Rpc::Disconnect) {
             workload.frames = (0..spec.frames.max(1))
                 .map(|i| plan_request(&mut rng, spec.seed.wrapping_add(i as u64)))
                 .collect();
+        }
+        if mix.sends(Rpc::Invalid) {
+            workload.invalid = invalid_requests(&spec.robot, &spec.policy);
+        }
+        if mix.sends(Rpc::Oversized) {
+            workload.oversized = oversized_requests(&spec.robot);
         }
         Ok(workload)
     }
@@ -104,6 +127,13 @@ impl Workload {
                     observations: obs.clone(),
                     batch_size: 1,
                 })
+            }),
+            Rpc::Invalid => nth(&self.invalid, i).cloned(),
+            Rpc::Oversized => nth(&self.oversized, i).cloned(),
+            Rpc::Disconnect => nth(&self.frames, i).map(|request| {
+                // 1-40 ms: before a full frame is planned, at every stage of it.
+                let cut = Duration::from_millis(1 + (i.wrapping_mul(7919) % 40));
+                Call::Disconnect(Box::new(request.clone()), cut)
             }),
         }
     }
@@ -218,6 +248,168 @@ async fn observations(
         .collect())
 }
 
+/// Malformed requests of every RPC, each one the client's fault (INVALID_ARGUMENT or NOT_FOUND
+/// is the right answer; OK or INTERNAL is a server bug).
+fn invalid_requests(robot: &str, policy: &str) -> Vec<Call> {
+    let identity = pb::Pose {
+        translation: Some(pb::Vector3 {
+            x: 0.4,
+            y: 0.0,
+            z: 0.3,
+        }),
+        rotation: Some(pb::Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        }),
+    };
+    let nan = pb::Pose {
+        translation: Some(pb::Vector3 {
+            x: f64::NAN,
+            y: 0.0,
+            z: f64::INFINITY,
+        }),
+        ..identity
+    };
+    let solve = |robot: &str, targets: Vec<pb::Pose>| {
+        Call::SolveIk(pb::SolveIkRequest {
+            robot: robot.to_owned(),
+            targets_in_base: targets,
+            ..Default::default()
+        })
+    };
+    let step = |model: &str, observations: Vec<f32>, batch_size: u32| {
+        Call::StepPolicy(pb::StepPolicyRequest {
+            model: model.to_owned(),
+            observations,
+            batch_size,
+        })
+    };
+    let k = |width: u32, height: u32, fx: f64| pb::CameraIntrinsics {
+        width,
+        height,
+        fx,
+        fy: fx,
+        cx: f64::from(width) / 2.0,
+        cy: f64::from(height) / 2.0,
+    };
+    let depth = |intrinsics: pb::CameraIntrinsics, data: Vec<u8>, depth_scale: f64| {
+        Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
+            input: Some(pb::plan_grasps_request::Input::DepthImage(pb::DepthImage {
+                intrinsics: Some(intrinsics),
+                encoding: i32::from(pb::DepthEncoding::Uint16),
+                data: Bytes::from(data),
+                depth_scale,
+                rgb: Bytes::new(),
+            })),
+            ..Default::default()
+        }))
+    };
+    let cloud = |xyz: Vec<u8>| {
+        Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
+            input: Some(pb::plan_grasps_request::Input::PointCloud(pb::PointCloud {
+                xyz: Bytes::from(xyz),
+                rgb: Bytes::new(),
+            })),
+            ..Default::default()
+        }))
+    };
+    let small = || pb::DepthImage {
+        intrinsics: Some(k(64, 48, 60.0)),
+        encoding: i32::from(pb::DepthEncoding::Uint16),
+        data: Bytes::from(vec![0; 64 * 48 * 2]),
+        depth_scale: 0.001,
+        rgb: Bytes::new(),
+    };
+    let nan_friction = Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
+        input: Some(pb::plan_grasps_request::Input::DepthImage(small())),
+        grasp: Some(pb::GraspParams {
+            friction: f64::NAN,
+            ..Default::default()
+        }),
+        ..Default::default()
+    }));
+    let corner = |v: f64| {
+        Some(pb::Vector3 { x: v, y: v, z: v })
+    };
+    let inverted_workspace = Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
+        input: Some(pb::plan_grasps_request::Input::DepthImage(small())),
+        workspace_in_world: Some(pb::Box3 {
+            min: corner(1.0),
+            max: corner(0.0),
+        }),
+        ..Default::default()
+    }));
+    vec![
+        solve("no-such-robot", vec![identity]),
+        solve(robot, vec![nan]),
+        solve(robot, Vec::new()),
+        step("no-such-policy", vec![0.0; 8], 1),
+        step(policy, vec![0.0; 7], 2),
+        step(policy, Vec::new(), 0),
+        Call::PlanGrasps(Box::default()),
+        depth(k(64, 48, 60.0), vec![0; 64 * 48 * 2 - 1], 0.001),
+        depth(k(64, 48, -60.0), vec![0; 64 * 48 * 2], 0.001),
+        depth(k(64, 48, 60.0), vec![0; 64 * 48 * 2], f64::NAN),
+        depth(k(0, 48, 60.0), Vec::new(), 0.001),
+        cloud(vec![0; 12 * 100 + 5]),
+        nan_friction,
+        inverted_workspace,
+    ]
+}
+
+/// Requests past the server's default limits: RESOURCE_EXHAUSTED (or, for a message past the
+/// transport's size limit, the transport's refusal) is the right answer.
+fn oversized_requests(robot: &str) -> Vec<Call> {
+    let (width, height) = OVERSIZED_PIXELS;
+    let target = pb::Pose {
+        translation: Some(pb::Vector3 {
+            x: 0.4,
+            y: 0.1,
+            z: 0.3,
+        }),
+        rotation: Some(pb::Quaternion {
+            x: 1.0,
+            y: 0.0,
+            z: 0.0,
+            w: 0.0,
+        }),
+    };
+    let image = pb::DepthImage {
+        intrinsics: Some(pb::CameraIntrinsics {
+            width,
+            height,
+            fx: 900.0,
+            fy: 900.0,
+            cx: f64::from(width) / 2.0,
+            cy: f64::from(height) / 2.0,
+        }),
+        encoding: i32::from(pb::DepthEncoding::Uint16),
+        data: Bytes::from(vec![0x20_u8; (width * height * 2) as usize]),
+        depth_scale: 0.001,
+        rgb: Bytes::new(),
+    };
+    vec![
+        Call::SolveIk(pb::SolveIkRequest {
+            robot: robot.to_owned(),
+            targets_in_base: vec![target; OVERSIZED_TARGETS],
+            ..Default::default()
+        }),
+        Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
+            input: Some(pb::plan_grasps_request::Input::DepthImage(image)),
+            ..Default::default()
+        })),
+        Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
+            input: Some(pb::plan_grasps_request::Input::PointCloud(pb::PointCloud {
+                xyz: Bytes::from(vec![0_u8; OVERSIZED_MESSAGE_BYTES]),
+                rgb: Bytes::new(),
+            })),
+            ..Default::default()
+        })),
+    ]
+}
+
 /// A D435 (640 × 480, fx = fy = 385, noisy) 0.5–0.7 m above the table, 40–70° from it, from a
 /// random side, over 3–5 random boxes that fit a parallel gripper.
 fn scene(rng: &mut ChaCha8Rng, seed: u64) -> SyntheticScene {
@@ -294,5 +486,38 @@ mod tests {
         );
         assert!(workload.call(Rpc::StepPolicy, 0).is_none());
         assert!(workload.call(Rpc::PlanGrasps, 0).is_none());
+    }
+
+    #[test]
+    fn faults_are_prepared_for_every_rpc() {
+        let workload = Workload {
+            frames: vec![pb::PlanGraspsRequest::default()],
+            invalid: invalid_requests("ur5e", "grasp_lift"),
+            oversized: oversized_requests("ur5e"),
+            ..Workload::default()
+        };
+        let kinds = |rpc| {
+            let n = if rpc == Rpc::Invalid { 14 } else { 3 };
+            (0..n)
+                .filter_map(|i| workload.call(rpc, i))
+                .map(|call| std::mem::discriminant(&call))
+                .collect::<std::collections::HashSet<_>>()
+                .len()
+        };
+        assert_eq!(kinds(Rpc::Invalid), 3, "SolveIK, StepPolicy and PlanGrasps");
+        assert_eq!(kinds(Rpc::Oversized), 2, "SolveIK and PlanGrasps");
+        let Some(Call::SolveIk(batch)) = workload.call(Rpc::Oversized, 0) else {
+            panic!("the first oversized call is a SolveIK batch");
+        };
+        assert!(batch.targets_in_base.len() > 4096);
+        let cuts: Vec<Duration> = (0..100)
+            .filter_map(|i| match workload.call(Rpc::Disconnect, i) {
+                Some(Call::Disconnect(_, cut)) => Some(cut),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(cuts.len(), 100);
+        assert!(cuts.iter().all(|c| (1..=40).contains(&c.as_millis())));
+        assert!(cuts.iter().collect::<std::collections::HashSet<_>>().len() > 20);
     }
 }

@@ -1,0 +1,322 @@
+//! Opportunistic batching of policy calls: the calls that arrive while a policy's forward pass
+//! runs are answered together by its next one. No call waits for a timer or a batch to fill: at a
+//! low rate each call is a batch of its own, exactly as unbatched; under load one forward pass
+//! serves every call that queued meanwhile, so the per-pass cost of libtorch is paid once for
+//! many calls. Rows must be independent of each other, as they are in a feed-forward policy in
+//! evaluation mode; each call is checked on its own before it joins a batch, so one bad call
+//! never fails the others.
+
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::Instant;
+
+use tokio::sync::oneshot;
+
+use super::model::LoadedModel;
+use super::policy::Actions;
+use super::LearnedError;
+
+/// One queued call.
+struct Pending {
+    observations: Vec<f32>,
+    rows: usize,
+    reply: oneshot::Sender<Result<Actions, LearnedError>>,
+}
+
+#[derive(Default)]
+struct State {
+    queue: Vec<Pending>,
+    /// A forward pass of this model is running, and its runner will take what is queued.
+    running: bool,
+}
+
+/// A policy's queue of calls waiting for the forward pass in progress.
+#[derive(Default)]
+pub struct Batcher {
+    state: Mutex<State>,
+}
+
+impl std::fmt::Debug for Batcher {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Batcher").finish_non_exhaustive()
+    }
+}
+
+impl Batcher {
+    fn lock(&self) -> std::sync::MutexGuard<'_, State> {
+        self.state.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+impl LoadedModel {
+    /// [`LoadedModel::act`], batched with the calls of other clients that arrive while a forward
+    /// pass of this model runs, at most `max_rows` rows a pass (0 or 1: every call on its own).
+    /// Answers equal [`LoadedModel::act`]'s (to floating-point rounding of the batched pass);
+    /// [`Actions::inference`] is the time of the pass that served the call.
+    ///
+    /// # Errors
+    /// As [`LoadedModel::act`]; a pass that fails fails every call it served.
+    pub async fn act_batched(
+        self: &Arc<Self>,
+        field: &'static str,
+        observations: Vec<f32>,
+        rows: usize,
+        max_rows: usize,
+    ) -> Result<Actions, LearnedError> {
+        self.check_observations(field, &observations, rows)?;
+        if max_rows <= 1 || rows >= max_rows {
+            return self.act(field, &observations, rows);
+        }
+        let (reply, answer) = oneshot::channel();
+        let lead = {
+            let mut state = self.batcher.lock();
+            state.queue.push(Pending {
+                observations,
+                rows,
+                reply,
+            });
+            !std::mem::replace(&mut state.running, true)
+        };
+        if lead {
+            // This call runs the next pass (its own call is in it); calls still queued after
+            // it go to a task of their own, so this call's answer is not held up by them.
+            if self.run_pass(field, max_rows) {
+                let model = Arc::clone(self);
+                tokio::spawn(async move {
+                    while model.run_pass(field, max_rows) {
+                        tokio::task::yield_now().await;
+                    }
+                });
+            }
+        }
+        answer.await.unwrap_or_else(|_| {
+            Err(LearnedError::Inference {
+                model: self.manifest.name.clone(),
+                reason: "the batched forward pass ended without an answer".to_owned(),
+            })
+        })
+    }
+
+    /// Runs one pass over the queue's first calls, up to `max_rows` rows (at least one call),
+    /// and answers them. Returns whether calls are still queued (the caller keeps the running
+    /// flag and must run again); otherwise the flag is cleared.
+    fn run_pass(&self, field: &'static str, max_rows: usize) -> bool {
+        let batch: Vec<Pending> = {
+            let mut state = self.batcher.lock();
+            let mut rows = 0;
+            let take = state
+                .queue
+                .iter()
+                .take_while(|p| {
+                    rows += p.rows;
+                    rows <= max_rows
+                })
+                .count()
+                .max(1)
+                .min(state.queue.len());
+            state.queue.drain(..take).collect()
+        };
+        self.answer(field, batch);
+        let mut state = self.batcher.lock();
+        if state.queue.is_empty() {
+            state.running = false;
+            false
+        } else {
+            true
+        }
+    }
+
+    /// One forward pass over `batch`, its actions split back to each call.
+    fn answer(&self, field: &'static str, batch: Vec<Pending>) {
+        if let [_] = batch.as_slice() {
+            if let Some(one) = batch.into_iter().next() {
+                let _ = one.reply.send(self.act(field, &one.observations, one.rows));
+            }
+            return;
+        }
+        let rows: usize = batch.iter().map(|p| p.rows).sum();
+        let mut input = Vec::with_capacity(rows * self.manifest.input_dim);
+        for pending in &batch {
+            input.extend_from_slice(&pending.observations);
+        }
+        let start = Instant::now();
+        match self.act(field, &input, rows) {
+            Ok(actions) => {
+                let dim = actions.dim;
+                let mut values = actions.values.into_iter();
+                for pending in batch {
+                    let mine: Vec<f32> = values.by_ref().take(pending.rows * dim).collect();
+                    let _ = pending.reply.send(Ok(Actions {
+                        values: mine,
+                        dim,
+                        inference: actions.inference,
+                    }));
+                }
+            }
+            Err(err) => {
+                let reason = err.to_string();
+                let elapsed = start.elapsed();
+                for pending in batch {
+                    let _ = pending.reply.send(Err(LearnedError::Inference {
+                        model: self.manifest.name.clone(),
+                        reason: format!("{reason} (batched pass of {rows} rows, {elapsed:?})"),
+                    }));
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::PathBuf;
+
+    use super::*;
+    use crate::learned::ModelRegistry;
+
+    /// The smoke policy `models/testdata/make_testdata.py` makes into `target/testdata`.
+    fn affine() -> Arc<LoadedModel> {
+        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/testdata");
+        ModelRegistry::load_dir(&dir, tch::Device::Cpu)
+            .policy("affine")
+            .unwrap()
+    }
+
+    fn observations(n: usize, rows: usize) -> Vec<Vec<f32>> {
+        (0..n)
+            .map(|i| {
+                (0..3 * rows)
+                    .map(|j| (i * 7 + j) as f32 * 0.05 - 1.0)
+                    .collect()
+            })
+            .collect()
+    }
+
+    fn assert_same(got: &Actions, want: &Actions) {
+        assert_eq!(got.dim, want.dim);
+        assert_eq!(got.values.len(), want.values.len());
+        for (g, w) in got.values.iter().zip(&want.values) {
+            assert!((g - w).abs() < 1e-6, "{:?} vs {:?}", got.values, want.values);
+        }
+    }
+
+    /// Queues `obs` as calls while a pass is marked running, and waits until all are queued.
+    async fn queue_behind_a_pass(
+        model: &Arc<LoadedModel>,
+        obs: &[Vec<f32>],
+        rows: usize,
+        max_rows: usize,
+    ) -> Vec<tokio::task::JoinHandle<Result<Actions, LearnedError>>> {
+        model.batcher.lock().running = true;
+        let calls = obs
+            .iter()
+            .cloned()
+            .map(|o| {
+                let model = Arc::clone(model);
+                tokio::spawn(async move {
+                    model
+                        .act_batched("observations", o, rows, max_rows)
+                        .await
+                })
+            })
+            .collect();
+        while model.batcher.lock().queue.len() < obs.len() {
+            tokio::task::yield_now().await;
+        }
+        calls
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn calls_queued_during_a_pass_share_the_next_one() {
+        let model = affine();
+        let obs = observations(20, 1);
+        let calls = queue_behind_a_pass(&model, &obs, 1, 256).await;
+        assert!(
+            !model.run_pass("observations", 256),
+            "one pass takes every queued call"
+        );
+        assert!(!model.batcher.lock().running);
+        for (o, call) in obs.iter().zip(calls) {
+            let got = call.await.unwrap().unwrap();
+            assert_same(&got, &model.act("observations", o, 1).unwrap());
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_pass_takes_at_most_its_rows() {
+        let model = affine();
+        let obs = observations(10, 2);
+        let calls = queue_behind_a_pass(&model, &obs, 2, 8).await;
+        let mut passes = 1;
+        while model.run_pass("observations", 8) {
+            passes += 1;
+            assert!(model.batcher.lock().running, "the runner keeps the flag");
+        }
+        assert_eq!(passes, 3, "4 calls of 2 rows a pass, then the last 2");
+        for (o, call) in obs.iter().zip(calls) {
+            assert_same(
+                &call.await.unwrap().unwrap(),
+                &model.act("observations", o, 2).unwrap(),
+            );
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_bad_call_is_refused_alone_and_a_gone_client_harms_no_one() {
+        let model = affine();
+        let err = model
+            .act_batched("observations", vec![1.0; 4], 1, 256)
+            .await
+            .unwrap_err();
+        assert!(err.to_string().contains("expected 1 × 3 = 3 values"), "{err}");
+        let obs = observations(6, 1);
+        let mut calls = queue_behind_a_pass(&model, &obs, 1, 256).await;
+        let gone = calls.remove(0);
+        gone.abort();
+        let _ = gone.await;
+        assert!(!model.run_pass("observations", 256));
+        for (o, call) in obs.iter().skip(1).zip(calls) {
+            assert_same(
+                &call.await.unwrap().unwrap(),
+                &model.act("observations", o, 1).unwrap(),
+            );
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn many_concurrent_clients_all_get_their_own_answers() {
+        let model = affine();
+        let obs = observations(400, 1);
+        let tasks: Vec<_> = obs
+            .chunks(50)
+            .map(|chunk| {
+                let (model, chunk) = (Arc::clone(&model), chunk.to_vec());
+                tokio::spawn(async move {
+                    let calls = chunk
+                        .into_iter()
+                        .map(|o| {
+                            let model = Arc::clone(&model);
+                            async move {
+                                let got = model.act_batched("observations", o.clone(), 1, 64).await;
+                                (o, got)
+                            }
+                        });
+                    futures_util::future::join_all(calls).await
+                })
+            })
+            .collect();
+        for task in tasks {
+            for (o, got) in task.await.unwrap() {
+                assert_same(&got.unwrap(), &model.act("observations", &o, 1).unwrap());
+            }
+        }
+        // The last runner clears the flag just after its answers went out.
+        for _ in 0..1000 {
+            if !model.batcher.lock().running {
+                break;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(1)).await;
+        }
+        assert!(!model.batcher.lock().running, "nothing left running");
+        assert!(model.batcher.lock().queue.is_empty());
+    }
+}
