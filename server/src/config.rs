@@ -126,7 +126,7 @@ impl Default for Config {
             listen: SocketAddr::from(([0, 0, 0, 0], 50051)),
             metrics_listen: Some(SocketAddr::from(([0, 0, 0, 0], 9090))),
             max_message_bytes: DEFAULT_MAX_MESSAGE_BYTES,
-            concurrency_limit: 64,
+            concurrency_limit: 256,
             heavy_concurrency_limit: default_heavy_limit(),
             limits: Limits::default(),
             request_timeout_secs: 30.0,
