@@ -204,7 +204,8 @@ bench-policy: release
 
 # Grasp-success labels from physics on training objects only (graspd.train.grasp_data): SCENES
 # scenes x up to 16 candidates, about 15 min for 200 on 2 workers; resumable (written scenes are
-# skipped).
+# skipped). The shipped models/grasp_quality was trained on SCENES=1588 (23 091 labels, about
+# 3.3 labels/s on 2 workers).
 SCENES ?= 200
 grasp-data: release
 	GRASPD_BIN=$(CURDIR)/target/release/graspd $(PY) -m graspd.train grasp-data \

@@ -85,7 +85,8 @@ def summarise(rows: Sequence[dict[str, Any]], log: str, mode: str) -> dict[str, 
                 failures.append(f"{name}: refused with {wrong}, not {sorted(REFUSALS[name])}")
         if mode == "steady" and name in RPCS and kind["errors"]:
             failures.append(f"{name}: errors {kind['errors']}")
-    rss = {int(r["step"]): r.get("rss_mb_end") for r in steady if r.get("rss_mb_end")}
+    rss: dict[int, float] = {int(r["step"]): float(r["rss_mb_end"]) for r in steady
+                             if r.get("rss_mb_end")}
     rss_growth = None
     if len(rss) >= 2:
         reference = rss[min(rss)]
@@ -100,8 +101,9 @@ def summarise(rows: Sequence[dict[str, Any]], log: str, mode: str) -> dict[str, 
         if name not in RPCS or len(steps) < 3:
             continue
         first, last = kind["p99_ms"].get(steps[1]), kind["p99_ms"].get(steps[-1])
-        drift[name] = last / first - 1.0 if first and last else None
-        if mode == "steady" and (drift[name] is None or drift[name] > MAX_P99_DRIFT):
+        change = float(last) / float(first) - 1.0 if first and last else None
+        drift[name] = change
+        if mode == "steady" and (change is None or change > MAX_P99_DRIFT):
             failures.append(f"{name}: p99 drifted from {first} ms to {last} ms")
     return {
         "protocol": "soak",
@@ -131,8 +133,8 @@ def run(mode: str, *, minutes: int, rate: float, mix: str, binary: Path, log_pat
         assert server.process is not None
         command = [str(load), "--target", server.address, "--server-pid",
                    str(server.process.pid), "--mix", mix, "--steps",
-                   ",".join([str(rate)] * minutes), "--duration", str(step_seconds), "--timeout", "10",
-                   "--max-in-flight", "256", "--quiet"]
+                   ",".join([str(rate)] * minutes), "--duration", str(step_seconds),
+                   "--timeout", "10", "--max-in-flight", "256", "--quiet"]
         sys.stderr.write(f"soak {mode}: {' '.join(command)}\n")
         done = subprocess.run(command, capture_output=True, text=True, check=False)
         sys.stderr.write(done.stderr)

@@ -11,9 +11,9 @@ use std::time::Instant;
 
 use tokio::sync::oneshot;
 
+use super::LearnedError;
 use super::model::LoadedModel;
 use super::policy::Actions;
-use super::LearnedError;
 
 /// One queued call.
 struct Pending {
@@ -195,7 +195,12 @@ mod tests {
         assert_eq!(got.dim, want.dim);
         assert_eq!(got.values.len(), want.values.len());
         for (g, w) in got.values.iter().zip(&want.values) {
-            assert!((g - w).abs() < 1e-6, "{:?} vs {:?}", got.values, want.values);
+            assert!(
+                (g - w).abs() < 1e-6,
+                "{:?} vs {:?}",
+                got.values,
+                want.values
+            );
         }
     }
 
@@ -212,11 +217,9 @@ mod tests {
             .cloned()
             .map(|o| {
                 let model = Arc::clone(model);
-                tokio::spawn(async move {
-                    model
-                        .act_batched("observations", o, rows, max_rows)
-                        .await
-                })
+                tokio::spawn(
+                    async move { model.act_batched("observations", o, rows, max_rows).await },
+                )
             })
             .collect();
         while model.batcher.lock().queue.len() < obs.len() {
@@ -267,7 +270,10 @@ mod tests {
             .act_batched("observations", vec![1.0; 4], 1, 256)
             .await
             .unwrap_err();
-        assert!(err.to_string().contains("expected 1 × 3 = 3 values"), "{err}");
+        assert!(
+            err.to_string().contains("expected 1 × 3 = 3 values"),
+            "{err}"
+        );
         let obs = observations(6, 1);
         let mut calls = queue_behind_a_pass(&model, &obs, 1, 256).await;
         let gone = calls.remove(0);
@@ -291,15 +297,13 @@ mod tests {
             .map(|chunk| {
                 let (model, chunk) = (Arc::clone(&model), chunk.to_vec());
                 tokio::spawn(async move {
-                    let calls = chunk
-                        .into_iter()
-                        .map(|o| {
-                            let model = Arc::clone(&model);
-                            async move {
-                                let got = model.act_batched("observations", o.clone(), 1, 64).await;
-                                (o, got)
-                            }
-                        });
+                    let calls = chunk.into_iter().map(|o| {
+                        let model = Arc::clone(&model);
+                        async move {
+                            let got = model.act_batched("observations", o.clone(), 1, 64).await;
+                            (o, got)
+                        }
+                    });
                     futures_util::future::join_all(calls).await
                 })
             })

@@ -235,9 +235,7 @@ mod tests {
     fn faults_are_drawn_beside_rpcs() {
         let mix: Mix = "ik=8,invalid=1,oversized=1".parse().unwrap();
         assert!(mix.sends(Rpc::Invalid) && !mix.sends(Rpc::Disconnect));
-        let faults = (0..10_000)
-            .filter(|&i| mix.pick(3, i).is_fault())
-            .count();
+        let faults = (0..10_000).filter(|&i| mix.pick(3, i).is_fault()).count();
         assert!((1_700..2_300).contains(&faults), "{faults}");
         assert!(Rpc::ALL.iter().enumerate().all(|(i, rpc)| rpc.index() == i));
     }

@@ -330,9 +330,7 @@ fn invalid_requests(robot: &str, policy: &str) -> Vec<Call> {
         }),
         ..Default::default()
     }));
-    let corner = |v: f64| {
-        Some(pb::Vector3 { x: v, y: v, z: v })
-    };
+    let corner = |v: f64| Some(pb::Vector3 { x: v, y: v, z: v });
     let inverted_workspace = Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
         input: Some(pb::plan_grasps_request::Input::DepthImage(small())),
         workspace_in_world: Some(pb::Box3 {
