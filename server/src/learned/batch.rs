@@ -64,7 +64,7 @@ impl LoadedModel {
     ) -> Result<Actions, LearnedError> {
         self.check_observations(field, &observations, rows)?;
         if max_rows <= 1 || rows >= max_rows {
-            return self.act(field, &observations, rows);
+            return self.run(field, &observations, rows);
         }
         let (reply, answer) = oneshot::channel();
         let lead = {
@@ -126,10 +126,11 @@ impl LoadedModel {
     }
 
     /// One forward pass over `batch`, its actions split back to each call.
-    fn answer(&self, field: &'static str, batch: Vec<Pending>) {
-        if let [_] = batch.as_slice() {
-            if let Some(one) = batch.into_iter().next() {
-                let _ = one.reply.send(self.act(field, &one.observations, one.rows));
+    /// Every call was checked before it queued, so the pass runs unchecked.
+    fn answer(&self, field: &'static str, mut batch: Vec<Pending>) {
+        if batch.len() == 1 {
+            if let Some(one) = batch.pop() {
+                let _ = one.reply.send(self.run(field, &one.observations, one.rows));
             }
             return;
         }
@@ -139,7 +140,7 @@ impl LoadedModel {
             input.extend_from_slice(&pending.observations);
         }
         let start = Instant::now();
-        match self.act(field, &input, rows) {
+        match self.run(field, &input, rows) {
             Ok(actions) => {
                 let dim = actions.dim;
                 let mut values = actions.values.into_iter();
@@ -204,6 +205,22 @@ mod tests {
         }
     }
 
+    /// Each call's answer equals [`LoadedModel::act`] on its own observations.
+    async fn assert_answers(
+        model: &LoadedModel,
+        obs: &[Vec<f32>],
+        calls: Vec<tokio::task::JoinHandle<Result<Actions, LearnedError>>>,
+        rows: usize,
+    ) {
+        assert_eq!(obs.len(), calls.len());
+        for (o, call) in obs.iter().zip(calls) {
+            assert_same(
+                &call.await.unwrap().unwrap(),
+                &model.act("observations", o, rows).unwrap(),
+            );
+        }
+    }
+
     /// Queues `obs` as calls while a pass is marked running, and waits until all are queued.
     async fn queue_behind_a_pass(
         model: &Arc<LoadedModel>,
@@ -238,10 +255,7 @@ mod tests {
             "one pass takes every queued call"
         );
         assert!(!model.batcher.lock().running);
-        for (o, call) in obs.iter().zip(calls) {
-            let got = call.await.unwrap().unwrap();
-            assert_same(&got, &model.act("observations", o, 1).unwrap());
-        }
+        assert_answers(&model, &obs, calls, 1).await;
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -255,12 +269,7 @@ mod tests {
             assert!(model.batcher.lock().running, "the runner keeps the flag");
         }
         assert_eq!(passes, 3, "4 calls of 2 rows a pass, then the last 2");
-        for (o, call) in obs.iter().zip(calls) {
-            assert_same(
-                &call.await.unwrap().unwrap(),
-                &model.act("observations", o, 2).unwrap(),
-            );
-        }
+        assert_answers(&model, &obs, calls, 2).await;
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -280,12 +289,7 @@ mod tests {
         gone.abort();
         let _ = gone.await;
         assert!(!model.run_pass("observations", 256));
-        for (o, call) in obs.iter().skip(1).zip(calls) {
-            assert_same(
-                &call.await.unwrap().unwrap(),
-                &model.act("observations", o, 1).unwrap(),
-            );
-        }
+        assert_answers(&model, &obs[1..], calls, 1).await;
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -59,6 +59,17 @@ impl LoadedModel {
         rows: usize,
     ) -> Result<Actions, LearnedError> {
         self.check_observations(field, observations, rows)?;
+        self.run(field, observations, rows)
+    }
+
+    /// [`LoadedModel::act`] on observations already checked by
+    /// [`LoadedModel::check_observations`].
+    pub(super) fn run(
+        &self,
+        field: &'static str,
+        observations: &[f32],
+        rows: usize,
+    ) -> Result<Actions, LearnedError> {
         let manifest = &self.manifest;
         let cols = manifest.input_dim;
         let start = Instant::now();

@@ -14,7 +14,7 @@ use graspd::rpc::convert::{camera_intrinsics, pose};
 use graspd::rpc::pb;
 use graspd::rpc::pb::grasp_planner_client::GraspPlannerClient;
 use graspd_perception::synthetic::{Primitive, SyntheticScene};
-use nalgebra::Point3;
+use nalgebra::{Isometry3, Point3};
 use rand::{Rng as _, SeedableRng as _};
 use rand_chacha::ChaCha8Rng;
 use tonic::transport::Channel;
@@ -251,27 +251,6 @@ async fn observations(
 /// Malformed requests of every RPC, each one the client's fault (INVALID_ARGUMENT or NOT_FOUND
 /// is the right answer; OK or INTERNAL is a server bug).
 fn invalid_requests(robot: &str, policy: &str) -> Vec<Call> {
-    let identity = pb::Pose {
-        translation: Some(pb::Vector3 {
-            x: 0.4,
-            y: 0.0,
-            z: 0.3,
-        }),
-        rotation: Some(pb::Quaternion {
-            x: 0.0,
-            y: 0.0,
-            z: 0.0,
-            w: 1.0,
-        }),
-    };
-    let nan = pb::Pose {
-        translation: Some(pb::Vector3 {
-            x: f64::NAN,
-            y: 0.0,
-            z: f64::INFINITY,
-        }),
-        ..identity
-    };
     let solve = |robot: &str, targets: Vec<pb::Pose>| {
         Call::SolveIk(pb::SolveIkRequest {
             robot: robot.to_owned(),
@@ -286,74 +265,72 @@ fn invalid_requests(robot: &str, policy: &str) -> Vec<Call> {
             batch_size,
         })
     };
-    let k = |width: u32, height: u32, fx: f64| pb::CameraIntrinsics {
-        width,
-        height,
-        fx,
-        fy: fx,
-        cx: f64::from(width) / 2.0,
-        cy: f64::from(height) / 2.0,
-    };
-    let depth = |intrinsics: pb::CameraIntrinsics, data: Vec<u8>, depth_scale: f64| {
-        Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
-            input: Some(pb::plan_grasps_request::Input::DepthImage(pb::DepthImage {
-                intrinsics: Some(intrinsics),
-                encoding: i32::from(pb::DepthEncoding::Uint16),
-                data: Bytes::from(data),
-                depth_scale,
-                rgb: Bytes::new(),
-            })),
-            ..Default::default()
-        }))
-    };
+    let small = |bytes: usize| depth_image(64, 48, 60.0, vec![0; bytes], 0.001);
     let cloud = |xyz: Vec<u8>| {
-        Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
-            input: Some(pb::plan_grasps_request::Input::PointCloud(pb::PointCloud {
-                xyz: Bytes::from(xyz),
-                rgb: Bytes::new(),
-            })),
-            ..Default::default()
+        plan(pb::plan_grasps_request::Input::PointCloud(pb::PointCloud {
+            xyz: Bytes::from(xyz),
+            rgb: Bytes::new(),
         }))
     };
-    let small = || pb::DepthImage {
-        intrinsics: Some(k(64, 48, 60.0)),
-        encoding: i32::from(pb::DepthEncoding::Uint16),
-        data: Bytes::from(vec![0; 64 * 48 * 2]),
-        depth_scale: 0.001,
-        rgb: Bytes::new(),
-    };
-    let nan_friction = Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
-        input: Some(pb::plan_grasps_request::Input::DepthImage(small())),
-        grasp: Some(pb::GraspParams {
-            friction: f64::NAN,
+    let with = |change: fn(&mut pb::PlanGraspsRequest)| {
+        let mut request = pb::PlanGraspsRequest {
+            input: Some(pb::plan_grasps_request::Input::DepthImage(small(
+                64 * 48 * 2,
+            ))),
             ..Default::default()
-        }),
-        ..Default::default()
-    }));
-    let corner = |v: f64| Some(pb::Vector3 { x: v, y: v, z: v });
-    let inverted_workspace = Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
-        input: Some(pb::plan_grasps_request::Input::DepthImage(small())),
-        workspace_in_world: Some(pb::Box3 {
-            min: corner(1.0),
-            max: corner(0.0),
-        }),
-        ..Default::default()
-    }));
+        };
+        change(&mut request);
+        Call::PlanGrasps(Box::new(request))
+    };
     vec![
-        solve("no-such-robot", vec![identity]),
-        solve(robot, vec![nan]),
+        solve("no-such-robot", vec![target(0.4, 0.0, 0.3)]),
+        solve(robot, vec![target(f64::NAN, 0.0, f64::INFINITY)]),
         solve(robot, Vec::new()),
         step("no-such-policy", vec![0.0; 8], 1),
         step(policy, vec![0.0; 7], 2),
         step(policy, Vec::new(), 0),
         Call::PlanGrasps(Box::default()),
-        depth(k(64, 48, 60.0), vec![0; 64 * 48 * 2 - 1], 0.001),
-        depth(k(64, 48, -60.0), vec![0; 64 * 48 * 2], 0.001),
-        depth(k(64, 48, 60.0), vec![0; 64 * 48 * 2], f64::NAN),
-        depth(k(0, 48, 60.0), Vec::new(), 0.001),
+        plan(pb::plan_grasps_request::Input::DepthImage(small(
+            64 * 48 * 2 - 1,
+        ))),
+        plan(pb::plan_grasps_request::Input::DepthImage(depth_image(
+            64,
+            48,
+            -60.0,
+            vec![0; 64 * 48 * 2],
+            0.001,
+        ))),
+        plan(pb::plan_grasps_request::Input::DepthImage(depth_image(
+            64,
+            48,
+            60.0,
+            vec![0; 64 * 48 * 2],
+            f64::NAN,
+        ))),
+        plan(pb::plan_grasps_request::Input::DepthImage(depth_image(
+            0,
+            48,
+            60.0,
+            Vec::new(),
+            0.001,
+        ))),
         cloud(vec![0; 12 * 100 + 5]),
-        nan_friction,
-        inverted_workspace,
+        with(|r| {
+            r.grasp = Some(pb::GraspParams {
+                friction: f64::NAN,
+                ..Default::default()
+            });
+        }),
+        with(|r| {
+            r.workspace_in_world = Some(pb::Box3 {
+                min: Some(pb::Vector3 {
+                    x: 1.0,
+                    y: 1.0,
+                    z: 1.0,
+                }),
+                max: Some(pb::Vector3::default()),
+            });
+        }),
     ]
 }
 
@@ -361,51 +338,62 @@ fn invalid_requests(robot: &str, policy: &str) -> Vec<Call> {
 /// transport's size limit, the transport's refusal) is the right answer.
 fn oversized_requests(robot: &str) -> Vec<Call> {
     let (width, height) = OVERSIZED_PIXELS;
-    let target = pb::Pose {
-        translation: Some(pb::Vector3 {
-            x: 0.4,
-            y: 0.1,
-            z: 0.3,
+    let pixels = (width * height * 2) as usize;
+    vec![
+        Call::SolveIk(pb::SolveIkRequest {
+            robot: robot.to_owned(),
+            targets_in_base: vec![target(0.4, 0.1, 0.3); OVERSIZED_TARGETS],
+            ..Default::default()
         }),
-        rotation: Some(pb::Quaternion {
-            x: 1.0,
-            y: 0.0,
-            z: 0.0,
-            w: 0.0,
-        }),
-    };
-    let image = pb::DepthImage {
+        plan(pb::plan_grasps_request::Input::DepthImage(depth_image(
+            width,
+            height,
+            900.0,
+            vec![0x20_u8; pixels],
+            0.001,
+        ))),
+        plan(pb::plan_grasps_request::Input::PointCloud(pb::PointCloud {
+            xyz: Bytes::from(vec![0_u8; OVERSIZED_MESSAGE_BYTES]),
+            rgb: Bytes::new(),
+        })),
+    ]
+}
+
+/// A target pose at (x, y, z) with the identity orientation.
+fn target(x: f64, y: f64, z: f64) -> pb::Pose {
+    pose(&Isometry3::translation(x, y, z))
+}
+
+/// A uint16 depth image of `width × height` (square pixels `fx`, centred principal point).
+fn depth_image(
+    width: u32,
+    height: u32,
+    fx: f64,
+    data: Vec<u8>,
+    depth_scale: f64,
+) -> pb::DepthImage {
+    pb::DepthImage {
         intrinsics: Some(pb::CameraIntrinsics {
             width,
             height,
-            fx: 900.0,
-            fy: 900.0,
+            fx,
+            fy: fx,
             cx: f64::from(width) / 2.0,
             cy: f64::from(height) / 2.0,
         }),
         encoding: i32::from(pb::DepthEncoding::Uint16),
-        data: Bytes::from(vec![0x20_u8; (width * height * 2) as usize]),
-        depth_scale: 0.001,
+        data: Bytes::from(data),
+        depth_scale,
         rgb: Bytes::new(),
-    };
-    vec![
-        Call::SolveIk(pb::SolveIkRequest {
-            robot: robot.to_owned(),
-            targets_in_base: vec![target; OVERSIZED_TARGETS],
-            ..Default::default()
-        }),
-        Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
-            input: Some(pb::plan_grasps_request::Input::DepthImage(image)),
-            ..Default::default()
-        })),
-        Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
-            input: Some(pb::plan_grasps_request::Input::PointCloud(pb::PointCloud {
-                xyz: Bytes::from(vec![0_u8; OVERSIZED_MESSAGE_BYTES]),
-                rgb: Bytes::new(),
-            })),
-            ..Default::default()
-        })),
-    ]
+    }
+}
+
+/// A PlanGrasps call on `input`, every other setting at the server's default.
+fn plan(input: pb::plan_grasps_request::Input) -> Call {
+    Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
+        input: Some(input),
+        ..Default::default()
+    }))
 }
 
 /// A D435 (640 × 480, fx = fy = 385, noisy) 0.5–0.7 m above the table, 40–70° from it, from a
