@@ -120,6 +120,30 @@ def test_every_grasp_says_how_to_execute_it(client: Client, frame: DepthFrame) -
     assert err.value.details.startswith("motion.lift_distance")
 
 
+def test_a_known_table_undoes_a_depth_scale_bias(client: Client, frame: DepthFrame) -> None:
+    table = (0.0, 0.0, 1.0, 0.0)  # the simulator's table top, world z = 0
+    plain = client.plan_grasps(**_depth_kwargs(frame), max_grasps=3)
+    assert (plain.depth_scale, plain.depth_scale_points) == (1.0, 0)
+    # The same frame from a camera whose depths read 3 % long: the uint16 steps are 1.03 mm.
+    biased = {**_depth_kwargs(frame), "depth_scale": 0.00103}
+    uncorrected = client.plan_grasps(**biased, max_grasps=3)
+    assert abs(uncorrected.table_plane[3]) > 0.01  # the table found centimetres off
+    corrected = client.plan_grasps(**biased, max_grasps=3, support_plane=table)
+    assert corrected.depth_scale == pytest.approx(1.03, abs=0.002)
+    assert corrected.depth_scale_points > 50_000
+    assert abs(corrected.table_plane[3]) < 0.002
+    assert "depth_scale" in corrected.timings_ms
+    unbiased = client.plan_grasps(**_depth_kwargs(frame), max_grasps=3, support_plane=table)
+    assert unbiased.depth_scale == pytest.approx(1.0, abs=0.002)
+    with pytest.raises(GraspdError) as err:
+        client.plan_grasps(**_depth_kwargs(frame), support_plane=(0.0, 0.0, 0.0, 1.0))
+    assert err.value.code == grpc.StatusCode.INVALID_ARGUMENT
+    assert err.value.details.startswith("support_plane_in_world")
+    with pytest.raises(GraspdError) as below:
+        client.plan_grasps(**_depth_kwargs(frame), support_plane=(0.0, 0.0, -1.0, 0.0))
+    assert below.value.details.startswith("support_plane_in_world: the camera must be above")
+
+
 def test_same_request_same_answer(client: Client, frame: DepthFrame) -> None:
     a = client.plan_grasps(**_depth_kwargs(frame), seed=3)
     b = client.plan_grasps(**_depth_kwargs(frame), seed=3)

@@ -5,6 +5,7 @@ mid-stream. Served from ``target/testdata`` (the smoke module as a policy, made 
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -85,6 +86,34 @@ def test_a_client_leaving_mid_stream_does_not_hurt_the_server(client: Client) ->
             break
     # The server goes on serving new streams and unary calls.
     assert len(list(client.stream_policy("affine", np.zeros((5, 3))))) == 5
+    assert client.step_policy("affine", [1, 2, 3]).shape == (2,)
+
+
+def test_a_client_sending_faster_than_it_reads_is_slowed_not_cut_off(
+    client: Client,
+) -> None:
+    """A stream of small observations from a client that stops reading its answers fills the
+    flow-control windows; the server then stops reading too (backpressure), and must neither
+    end the connection for "too many small frames" nor lose or reorder an answer."""
+    sent = 0
+
+    def endless() -> Iterator[policy_pb2.PolicyStreamRequest]:
+        nonlocal sent
+        while True:
+            yield policy_pb2.PolicyStreamRequest(
+                model="affine", sequence=sent, observation=[0, 0, 0]
+            )
+            sent += 1
+
+    call = client.stub.StreamPolicy(endless())
+    first = next(call)
+    # While nothing is read, the sender runs until flow control stops it.
+    time.sleep(2.0)
+    flooded = sent
+    sequences = [first.sequence] + [next(call).sequence for _ in range(2_000)]
+    call.cancel()
+    assert sequences == list(range(2_001))
+    assert flooded > 5_000, f"only {flooded} observations went out: the windows never filled"
     assert client.step_policy("affine", [1, 2, 3]).shape == (2,)
 
 

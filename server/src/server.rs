@@ -26,6 +26,15 @@ use crate::rpc::pb::grasp_planner_server::GraspPlannerServer;
 use crate::rpc::{Planner, pb};
 
 /// Buckets of the call-duration histogram, seconds: 100 µs … 30 s.
+/// HTTP/2 flow-control windows. The HTTP/2 layer ends a connection (GOAWAY, "too many small
+/// DATA frames") once the framing overhead of the small frames it holds unread passes half the
+/// connection window. A stream's window bounds what one stream can leave unread, so with a
+/// 256 KiB stream window and a 16 MiB connection window a client streaming the smallest
+/// observations faster than it reads the answers is slowed by flow control instead of being
+/// cut off. 256 KiB a stream still moves a full-frame cloud at hundreds of MB/s on a LAN.
+const STREAM_WINDOW_BYTES: u32 = 256 * 1024;
+const CONNECTION_WINDOW_BYTES: u32 = 16 * 1024 * 1024;
+
 const DURATION_BUCKETS: [f64; 14] = [
     0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1.0, 5.0, 30.0,
 ];
@@ -76,7 +85,9 @@ pub async fn serve_on(
         .transpose()?
         .map(Arc::new);
     // Built now, so a key that is not the certificate's stops the server before models load.
-    let mut builder = Server::builder();
+    let mut builder = Server::builder()
+        .initial_stream_window_size(STREAM_WINDOW_BYTES)
+        .initial_connection_window_size(CONNECTION_WINDOW_BYTES);
     if let Some(tls) = tls {
         builder = builder.tls_config(tls).with_context(|| {
             let shown = |path: Option<&Path>| {

@@ -322,6 +322,11 @@ class PlanResult:
     """The layout of every grasp's ``features`` when they were asked for."""
     grasp_model: str = ""
     """The grasp-quality model that ranked the grasps (learned ranking), else empty."""
+    depth_scale: float = 1.0
+    """The frame's depth-scale factor found against ``support_plane`` and divided out (measured
+    depth = factor × true depth); 1 without a plane, or when too little of it was seen."""
+    depth_scale_points: int = 0
+    """Points on the support plane the factor was measured on (0: not measured)."""
 
 
 def _plan_result(response: grasps_pb2.PlanGraspsResponse) -> PlanResult:
@@ -337,6 +342,8 @@ def _plan_result(response: grasps_pb2.PlanGraspsResponse) -> PlanResult:
         gripper=gripper,
         feature_spec=response.feature_spec,
         grasp_model=response.grasp_model,
+        depth_scale=response.depth_scale or 1.0,
+        depth_scale_points=response.depth_scale_points,
     )
 
 
@@ -761,6 +768,7 @@ class Client:
         lift_distance: float = 0.0,
         grasp_model: str = "",
         return_features: bool = False,
+        support_plane: npt.ArrayLike | None = None,
         timeout: float | None = None,
     ) -> PlanResult:
         """Ranked grasps from a cloud (``points``: (N, 3) metres, camera frame) or a depth image
@@ -776,6 +784,9 @@ class Client:
         result's ``gripper`` is the one the server planned for. ``grasp_model`` names the
         grasp-quality model of learned ranking (empty: the server's default);
         ``return_features`` asks for each grasp's model inputs (``Grasp.features``).
+        ``support_plane`` = (a, b, c, d), the table as a·x + b·y + c·z + d = 0 in the world frame
+        with (a, b, c) pointing up, lets the server measure and undo the frame's depth-scale bias
+        (the result's ``depth_scale``).
         """
         if ranking not in _RANKINGS:
             raise ValueError(f"ranking: expected one of {sorted(_RANKINGS)}, got {ranking!r}")
@@ -813,6 +824,9 @@ class Client:
             request.world_from_camera.CopyFrom(pose_from_matrix(world_from_camera))
         if workspace is not None:
             request.workspace_in_world.CopyFrom(_box(workspace))
+        if support_plane is not None:
+            pa, pb, pc, pd = (float(v) for v in np.asarray(support_plane, np.float64).reshape(4))
+            request.support_plane_in_world.CopyFrom(grasps_pb2.Plane(a=pa, b=pb, c=pc, d=pd))
         if object_id is not None:
             request.object_id = object_id
         elif box is not None:

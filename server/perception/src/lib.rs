@@ -5,9 +5,10 @@
 //! table plane (seeded RANSAC) → statistical outliers off the table → normals (kNN PCA, facing
 //! the camera) → Euclidean clusters. Each stage after the crop is also a public function over
 //! plain point slices, and the [`Scene`] carries kd-trees for the collision checker's box and
-//! radius queries. [`depth_view`] turns the decoded frame into a [`DepthView`]: the space the
-//! camera saw free and the space its surfaces hide (from the depth image itself, or from a
-//! packed cloud's virtual image). The box, plane and view types, [`Aabb`], [`Plane`] and
+//! radius queries. With a known support plane, [`depth_scale`] measures the frame's depth-scale
+//! bias against it first and [`undo_depth_scale`] removes it. [`depth_view`] turns the decoded
+//! frame into a [`DepthView`]: the space the camera saw free and the space its surfaces hide
+//! (from the depth image itself, or from a packed cloud's virtual image). The box, plane and view types, [`Aabb`], [`Plane`] and
 //! [`DepthView`], are `graspd_geometry`'s, re-exported (the grasp planner uses the same ones).
 //!
 //! Conventions: metres, radians, right-handed; the camera frame is the optical frame (x right,
@@ -31,6 +32,7 @@
 //! ```
 
 mod cloud;
+mod depth_scale;
 mod error;
 mod normals;
 mod outliers;
@@ -45,6 +47,9 @@ mod voxel;
 pub use cloud::{
     CameraCloud, CameraIntrinsics, DEFAULT_DEPTH_SCALE, DepthEncoding, DepthImage,
     MAX_INPUT_POINTS, PixelMap, decode_point_cloud, deproject_depth,
+};
+pub use depth_scale::{
+    DepthScale, MAX_SCALE_ERROR, MIN_SUPPORT_POINTS, depth_scale, undo_depth_scale,
 };
 pub use error::PerceptionError;
 pub use graspd_geometry::{Aabb, Cancel, DepthView, Pinhole, Plane, Seen};

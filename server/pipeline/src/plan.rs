@@ -7,8 +7,10 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use graspd_grasp::{GraspCounts, GraspScene, Gripper, PlanParams, PlannedGrasp, Planning, Ranking};
-use graspd_perception::{Aabb, Cancel, PerceptionCounts, PerceptionParams, Plane, Scene};
-use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
+use graspd_perception::{
+    Aabb, Cancel, DepthScale, PerceptionCounts, PerceptionParams, Plane, Scene,
+};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
 
 use crate::error::PlanningError;
 use crate::frame::{Frame, TargetSpec};
@@ -30,6 +32,10 @@ pub struct PlanRequest {
     pub world_from_camera: Option<Isometry3<f64>>,
     /// Grasp centres and points inside this box only, world frame.
     pub workspace: Option<Aabb>,
+    /// The surface the objects stand on, world frame, its normal pointing up (towards the
+    /// camera), when the cell knows it: the frame's depth-scale bias is measured against it
+    /// and divided out before anything else.
+    pub support_plane: Option<Plane>,
     /// What to grasp (`None`: the best in the scene).
     pub target: Option<TargetSpec>,
     /// The gripper.
@@ -83,6 +89,9 @@ pub struct PlanOut {
     pub counts: GraspCounts,
     /// The table plane, world frame.
     pub table: Option<Plane>,
+    /// The depth-scale factor measured against the request's support plane and divided out
+    /// (`None`: no plane given, or too little of it seen).
+    pub depth_scale: Option<DepthScale>,
     /// The ranking used.
     pub ranking: Ranking,
     /// The motion around every grasp.
@@ -137,6 +146,8 @@ struct Call {
     frame: Frame,
     world_from_camera: Isometry3<f64>,
     workspace: Option<Aabb>,
+    /// The support plane in the camera frame, its normal towards the camera.
+    support_in_camera: Option<Plane>,
     target: Option<TargetSpec>,
     gripper: Gripper,
     perception: PerceptionParams,
@@ -235,12 +246,18 @@ impl Pipeline {
             .as_ref()
             .map(|reach| reach.resolve(&self.robots))
             .transpose()?;
+        let world_from_camera = request
+            .world_from_camera
+            .unwrap_or_else(Isometry3::identity);
+        let support_in_camera = request
+            .support_plane
+            .map(|plane| support_in_camera(&plane, &world_from_camera))
+            .transpose()?;
         Ok(Call {
             frame: request.frame,
-            world_from_camera: request
-                .world_from_camera
-                .unwrap_or_else(Isometry3::identity),
+            world_from_camera,
             workspace: request.workspace,
+            support_in_camera,
             target: request.target,
             gripper,
             perception,
@@ -258,6 +275,7 @@ impl Pipeline {
             frame,
             world_from_camera,
             workspace,
+            support_in_camera,
             target,
             gripper,
             perception,
@@ -274,8 +292,15 @@ impl Pipeline {
                 Ok(())
             }
         };
-        let cloud = frame.decode()?;
+        let mut cloud = frame.decode()?;
         stop()?;
+        let start = Instant::now();
+        let depth_scale = support_in_camera
+            .and_then(|plane| graspd_perception::depth_scale(&cloud.points_in_camera, &plane));
+        if let Some(scale) = depth_scale {
+            graspd_perception::undo_depth_scale(&mut cloud.points_in_camera, scale.factor);
+        }
+        let depth_scale_time = support_in_camera.map(|_| start.elapsed());
         // What the camera saw free, from the depth image (or the cloud's virtual image).
         let start = Instant::now();
         let intrinsics = match &frame {
@@ -298,8 +323,12 @@ impl Pipeline {
             workspace.as_ref(),
             &perception,
         )?;
-        // Perception's stages, "decode" first, then the view built beside them.
+        // Perception's stages, "decode" first (and the depth scale after it), then the view
+        // built beside them.
         let mut timings = scene.timings().to_vec();
+        if let Some(elapsed) = depth_scale_time {
+            timings.insert(timings.len().min(1), ("depth_scale", elapsed));
+        }
         timings.push(("view", view_time));
 
         let start = Instant::now();
@@ -349,6 +378,7 @@ impl Pipeline {
             perception: *scene.counts(),
             counts,
             table: scene.table().copied(),
+            depth_scale,
             ranking: params.ranking,
             motion,
             gripper,
@@ -367,6 +397,29 @@ impl Pipeline {
         }
         Ok(out)
     }
+}
+
+/// The world-frame support plane in the camera frame (normal towards the camera), refused
+/// unless the camera is above it.
+fn support_in_camera(
+    plane: &Plane,
+    world_from_camera: &Isometry3<f64>,
+) -> Result<Plane, PlanningError> {
+    let camera_from_world: Isometry3<f32> = world_from_camera.inverse().cast();
+    let normal = camera_from_world.rotation * plane.normal;
+    // The camera origin's height above the plane is the camera-frame offset.
+    let height = plane.signed_distance(&Point3::from(
+        world_from_camera.translation.vector.cast::<f32>(),
+    ));
+    if height.is_nan() || height <= 0.0 {
+        return Err(PlanningError::setting(
+            "support_plane_in_world",
+            format!(
+                "the camera must be above the plane (its normal pointing up, towards the camera); it is {height:.3} m along the normal"
+            ),
+        ));
+    }
+    Ok(Plane { normal, d: height })
 }
 
 /// The grasp scene of a perceived scene: candidates come from the target's points, or from

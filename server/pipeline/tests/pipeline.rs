@@ -1,15 +1,17 @@
 //! The pipeline around the planner: the observer sees each call and changes nothing, settings
-//! are refused by field before any work, and reachability keeps only grasps with a smooth path.
+//! are refused by field before any work, reachability keeps only grasps with a smooth path, and
+//! a known support plane undoes a frame's depth-scale bias.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 mod common;
 
 use std::sync::{Arc, Mutex};
 
+use graspd_perception::Plane;
 use graspd_pipeline::{
-    GraspSettings, Observer, PlanRecord, PlanningError, ReachSettings, RobotError,
+    Frame, GraspSettings, Observer, PlanRecord, PlanningError, ReachSettings, RobotError,
 };
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 
 /// Remembers what each record held.
 #[derive(Default)]
@@ -56,6 +58,73 @@ fn an_observer_sees_each_call_and_changes_nothing() {
     assert_eq!(input, observed.perception.input_points);
     assert_eq!(scored, observed.counts.candidates as usize);
     assert_eq!(grasps, observed.grasps.len());
+}
+
+/// The table of the rendered frames: world z = 0, normal up.
+fn table() -> Plane {
+    Plane::from_point_normal(&Point3::origin(), Vector3::z_axis())
+}
+
+/// The frame with every depth `factor` times the truth (a camera with a depth-scale bias).
+fn biased(factor: f64) -> common::Rendered {
+    let mut rendered = frame();
+    if let Frame::Depth { encoding, .. } = &mut rendered.frame {
+        *encoding = Frame::uint16(Some(0.001 * factor));
+    }
+    rendered
+}
+
+#[test]
+fn a_known_support_plane_undoes_the_depth_scale_bias() {
+    let truth = common::pipeline().plan(common::request(frame())).unwrap();
+    let best = |out: &graspd_pipeline::PlanOut| out.grasps[0].world_from_tcp.translation.vector;
+    for factor in [0.97, 1.03] {
+        let uncorrected = common::pipeline()
+            .plan(common::request(biased(factor)))
+            .unwrap();
+        let table_height = |out: &graspd_pipeline::PlanOut| -out.table.unwrap().d;
+        // Uncorrected, the table is found centimetres off.
+        assert!(table_height(&uncorrected).abs() > 0.01, "{factor}");
+        let mut request = common::request(biased(factor));
+        request.support_plane = Some(table());
+        let corrected = common::pipeline().plan(request).unwrap();
+        let scale = corrected.depth_scale.expect("the table is in view");
+        assert!(
+            (f64::from(scale.factor) - factor).abs() < 0.002,
+            "{factor}: {scale:?}"
+        );
+        assert!(scale.support_points > 10_000, "{scale:?}");
+        assert!(table_height(&corrected).abs() < 0.002, "{factor}");
+        assert!(
+            corrected
+                .timings
+                .iter()
+                .any(|(stage, _)| *stage == "depth_scale")
+        );
+        // The best grasp is where the unbiased frame puts it.
+        assert!((best(&corrected) - best(&truth)).norm() < 0.005, "{factor}");
+    }
+    // Without bias the factor is 1, and the plan is the plain one's.
+    let mut request = common::request(frame());
+    request.support_plane = Some(table());
+    let unbiased = common::pipeline().plan(request).unwrap();
+    assert!((unbiased.depth_scale.unwrap().factor - 1.0).abs() < 0.001);
+    assert!((best(&unbiased) - best(&truth)).norm() < 0.002);
+}
+
+#[test]
+fn a_support_plane_above_the_camera_is_refused() {
+    let mut request = common::request(frame());
+    request.support_plane = Some(table().flipped());
+    let err = common::pipeline().plan(request).unwrap_err();
+    assert!(matches!(
+        err,
+        PlanningError::Setting {
+            field: "support_plane_in_world",
+            ..
+        }
+    ));
+    assert!(err.to_string().contains("must be above the plane"), "{err}");
 }
 
 #[test]

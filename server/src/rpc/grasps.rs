@@ -3,13 +3,13 @@
 //! defaults and bounds are the pipeline's.
 
 use graspd_grasp::{GraspCounts, Gripper, Ranking};
-use graspd_perception::{Aabb, CameraIntrinsics, Cancel, DepthEncoding, PerceptionCounts};
+use graspd_perception::{Aabb, CameraIntrinsics, Cancel, DepthEncoding, PerceptionCounts, Plane};
 use graspd_pipeline::{
     ApproachSetting, CustomGripper, Frame, GraspMotion, GraspOut, GraspSettings, GripperChoice,
     MotionSettings, PerceptionSettings, Pipeline, PlanOut, PlanRequest, RankingChoice,
     ReachSettings, TargetSpec,
 };
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use tonic::Status;
 
 use super::call::CancelOnDrop;
@@ -74,6 +74,11 @@ fn parse(request: pb::PlanGraspsRequest) -> Result<PlanRequest, Status> {
             .workspace_in_world
             .as_ref()
             .map(|b| aabb("workspace_in_world", b))
+            .transpose()?,
+        support_plane: request
+            .support_plane_in_world
+            .as_ref()
+            .map(|plane| support_plane("support_plane_in_world", plane))
             .transpose()?,
         target: request.target.map(target).transpose()?,
         gripper: gripper(request.gripper),
@@ -158,6 +163,22 @@ fn aabb(field: &str, b: &pb::Box3) -> Result<Aabb, Status> {
         return Err(invalid(field, "min must not exceed max on any axis"));
     }
     Ok(Aabb { min: lo, max: hi })
+}
+
+/// A plane with a finite, non-zero normal, normalised.
+fn support_plane(field: &str, plane: &pb::Plane) -> Result<Plane, Status> {
+    let (normal, d) = (Vector3::new(plane.a, plane.b, plane.c), plane.d);
+    if !normal.iter().chain([&d]).all(|c| c.is_finite()) {
+        return Err(invalid(field, "not finite"));
+    }
+    let length = normal.norm();
+    if length < 1e-9 {
+        return Err(invalid(field, "the normal (a, b, c) is zero"));
+    }
+    Ok(Plane {
+        normal: Unit::new_unchecked((normal / length).cast()),
+        d: (d / length) as f32,
+    })
 }
 
 fn target(target: wire::Target) -> Result<TargetSpec, Status> {
@@ -285,6 +306,8 @@ fn response(out: &PlanOut) -> pb::PlanGraspsResponse {
         gripper: Some(gripper_geometry(&out.gripper)),
         feature_spec: out.feature_spec.unwrap_or_default().to_owned(),
         grasp_model: out.grasp_model.clone().unwrap_or_default(),
+        depth_scale: out.depth_scale.map_or(1.0, |s| f64::from(s.factor)),
+        depth_scale_points: out.depth_scale.map_or(0, |s| count(s.support_points)),
     }
 }
 

@@ -63,6 +63,10 @@ def _parser() -> argparse.ArgumentParser:
                         "--depth-scale-sigma) to the D435 depth model (default off)")
     g.add_argument("--depth-scale-sigma", type=float, default=0.03,
                    help="sigma of the depth-scale factor with --noise (default 0.03)")
+    g.add_argument("--known-table", action="store_true",
+                   help="give the server the table plane (support_plane_in_world), as a "
+                        "calibrated cell would, so that it measures and undoes each frame's "
+                        "depth-scale factor (default off)")
     g.add_argument("--server-binary", type=Path, default=None,
                    help="start this graspd binary (default: the repository's build)")
     g.add_argument("--models-dir", type=Path, default=None,
@@ -126,7 +130,7 @@ def _grasps(args: argparse.Namespace) -> int:
                         rankings=rankings, seed=args.seed, retries=args.retries,
                         max_attempts=args.max_attempts, num_samples=args.num_samples,
                         scene=args.scene, noise=args.noise,
-                        depth_scale_sigma=args.depth_scale_sigma)
+                        depth_scale_sigma=args.depth_scale_sigma, known_table=args.known_table)
     progress = None if args.quiet else stderr_progress
     if args.address is not None:
         with Client(args.address, busy_retries=20) as client:
@@ -142,6 +146,8 @@ def _grasps(args: argparse.Namespace) -> int:
         title += f", scene {config.scene}"
         if config.noise:
             title += f", depth-scale sigma {config.depth_scale_sigma:g}"
+    if config.known_table:
+        title += ", known table"
     print(title)
     print(header(config))
     for row in rows:

@@ -24,6 +24,9 @@ rounds, and both paired against random over the same rounds (:func:`field_measur
 pushed off the table or out of the planning area are taken out and not counted as removed.
 ``noise=True`` adds the per-frame depth-scale factor (σ = ``depth_scale_sigma``, 3 %) to the
 D435 model (:func:`graspd.sim.camera.depth_scale_factor`); it is off for our headline.
+``known_table=True`` gives the server the table plane (world z = ``TABLE_TOP_Z``), as a
+calibrated cell would, so that it measures and undoes each frame's depth-scale factor
+(``PlanGraspsRequest.support_plane_in_world``).
 """
 
 from __future__ import annotations
@@ -129,6 +132,8 @@ class EvalConfig:
     """σ of the depth-scale factor when ``noise`` is on."""
     box: float = 0.2
     """Side (m) of the pile's box and of the square the packed style places centres in."""
+    known_table: bool = False
+    """Give the server the table plane, so that it undoes the frame's depth-scale factor."""
 
     def __post_init__(self) -> None:
         if self.scene not in SCENE_STYLES:
@@ -219,7 +224,7 @@ def run_scene(client: Any, specs: Sequence[Any], config: EvalConfig, scene_index
               ranking: str) -> SceneRecord:
     """Build scene ``scene_index`` from its seed and clear it with ``ranking``."""
     from graspd.sim.camera import D435Options, SimulatedD435, sample_camera_pose
-    from graspd.sim.scene import make_scene
+    from graspd.sim.scene import TABLE_TOP_Z, make_scene
     from graspd.sim.trial import TrialOptions, run_grasp_trial
 
     scene_seed = _seed(config.seed, scene_index, 1)
@@ -246,7 +251,8 @@ def run_scene(client: Any, specs: Sequence[Any], config: EvalConfig, scene_index
                     world_from_camera=world_from_camera, workspace=WORKSPACE,
                     ranking=ranking, max_grasps=config.max_grasps,
                     seed=_seed(config.seed, scene_index, 4, attempt),
-                    num_samples=config.num_samples)
+                    num_samples=config.num_samples,
+                    support_plane=(0.0, 0.0, 1.0, -TABLE_TOP_Z) if config.known_table else None)
                 grasps = plan.grasps
             except GraspdError:
                 if ranking == "learned":
@@ -405,6 +411,7 @@ def summarise(records: dict[str, list[SceneRecord]], config: EvalConfig,
             "scene": config.scene,
             "noise": config.noise,
             "depth_scale_sigma": config.depth_scale_sigma if config.noise else 0.0,
+            "known_table": config.known_table,
         }
         if config.retries > 0:
             kr = sum(a.success_with_retries for a in attempts)

@@ -77,6 +77,18 @@ class ImageMask(_message.Message):
     data: bytes
     def __init__(self, width: _Optional[int] = ..., height: _Optional[int] = ..., data: _Optional[bytes] = ...) -> None: ...
 
+class Plane(_message.Message):
+    __slots__ = ("a", "b", "c", "d")
+    A_FIELD_NUMBER: _ClassVar[int]
+    B_FIELD_NUMBER: _ClassVar[int]
+    C_FIELD_NUMBER: _ClassVar[int]
+    D_FIELD_NUMBER: _ClassVar[int]
+    a: float
+    b: float
+    c: float
+    d: float
+    def __init__(self, a: _Optional[float] = ..., b: _Optional[float] = ..., c: _Optional[float] = ..., d: _Optional[float] = ...) -> None: ...
+
 class GripperGeometry(_message.Message):
     __slots__ = ("max_width", "min_width", "finger_length", "finger_width", "finger_thickness", "palm_depth", "palm_width", "flange_to_tcp", "palm_length", "tcp_to_fingertip")
     MAX_WIDTH_FIELD_NUMBER: _ClassVar[int]
@@ -160,7 +172,7 @@ class Reachability(_message.Message):
     def __init__(self, robot: _Optional[str] = ..., world_from_base: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., pregrasp_distance: _Optional[float] = ..., lift_distance: _Optional[float] = ..., waypoints_per_segment: _Optional[int] = ...) -> None: ...
 
 class PlanGraspsRequest(_message.Message):
-    __slots__ = ("point_cloud", "depth_image", "world_from_camera", "workspace_in_world", "object_id", "mask", "box_in_world", "gripper_name", "gripper_geometry", "perception", "grasp", "reachability", "ranking", "grasp_model", "max_grasps", "seed", "motion", "return_features")
+    __slots__ = ("point_cloud", "depth_image", "world_from_camera", "workspace_in_world", "object_id", "mask", "box_in_world", "gripper_name", "gripper_geometry", "perception", "grasp", "reachability", "ranking", "grasp_model", "max_grasps", "seed", "motion", "return_features", "support_plane_in_world")
     POINT_CLOUD_FIELD_NUMBER: _ClassVar[int]
     DEPTH_IMAGE_FIELD_NUMBER: _ClassVar[int]
     WORLD_FROM_CAMERA_FIELD_NUMBER: _ClassVar[int]
@@ -179,6 +191,7 @@ class PlanGraspsRequest(_message.Message):
     SEED_FIELD_NUMBER: _ClassVar[int]
     MOTION_FIELD_NUMBER: _ClassVar[int]
     RETURN_FEATURES_FIELD_NUMBER: _ClassVar[int]
+    SUPPORT_PLANE_IN_WORLD_FIELD_NUMBER: _ClassVar[int]
     point_cloud: PointCloud
     depth_image: DepthImage
     world_from_camera: _geometry_pb2.Pose
@@ -197,7 +210,8 @@ class PlanGraspsRequest(_message.Message):
     seed: int
     motion: GraspMotion
     return_features: bool
-    def __init__(self, point_cloud: _Optional[_Union[PointCloud, _Mapping]] = ..., depth_image: _Optional[_Union[DepthImage, _Mapping]] = ..., world_from_camera: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., workspace_in_world: _Optional[_Union[_geometry_pb2.Box3, _Mapping]] = ..., object_id: _Optional[int] = ..., mask: _Optional[_Union[ImageMask, _Mapping]] = ..., box_in_world: _Optional[_Union[_geometry_pb2.Box3, _Mapping]] = ..., gripper_name: _Optional[str] = ..., gripper_geometry: _Optional[_Union[GripperGeometry, _Mapping]] = ..., perception: _Optional[_Union[PerceptionParams, _Mapping]] = ..., grasp: _Optional[_Union[GraspParams, _Mapping]] = ..., reachability: _Optional[_Union[Reachability, _Mapping]] = ..., ranking: _Optional[_Union[Ranking, str]] = ..., grasp_model: _Optional[str] = ..., max_grasps: _Optional[int] = ..., seed: _Optional[int] = ..., motion: _Optional[_Union[GraspMotion, _Mapping]] = ..., return_features: _Optional[bool] = ...) -> None: ...
+    support_plane_in_world: Plane
+    def __init__(self, point_cloud: _Optional[_Union[PointCloud, _Mapping]] = ..., depth_image: _Optional[_Union[DepthImage, _Mapping]] = ..., world_from_camera: _Optional[_Union[_geometry_pb2.Pose, _Mapping]] = ..., workspace_in_world: _Optional[_Union[_geometry_pb2.Box3, _Mapping]] = ..., object_id: _Optional[int] = ..., mask: _Optional[_Union[ImageMask, _Mapping]] = ..., box_in_world: _Optional[_Union[_geometry_pb2.Box3, _Mapping]] = ..., gripper_name: _Optional[str] = ..., gripper_geometry: _Optional[_Union[GripperGeometry, _Mapping]] = ..., perception: _Optional[_Union[PerceptionParams, _Mapping]] = ..., grasp: _Optional[_Union[GraspParams, _Mapping]] = ..., reachability: _Optional[_Union[Reachability, _Mapping]] = ..., ranking: _Optional[_Union[Ranking, str]] = ..., grasp_model: _Optional[str] = ..., max_grasps: _Optional[int] = ..., seed: _Optional[int] = ..., motion: _Optional[_Union[GraspMotion, _Mapping]] = ..., return_features: _Optional[bool] = ..., support_plane_in_world: _Optional[_Union[Plane, _Mapping]] = ...) -> None: ...
 
 class GraspScores(_message.Message):
     __slots__ = ("rank", "analytic", "learned", "epsilon", "gws_volume", "min_force_closure_friction")
@@ -314,7 +328,7 @@ class PlanCounts(_message.Message):
     def __init__(self, input_points: _Optional[int] = ..., invalid_points: _Optional[int] = ..., workspace_points: _Optional[int] = ..., voxel_points: _Optional[int] = ..., outlier_points: _Optional[int] = ..., table_points: _Optional[int] = ..., objects: _Optional[int] = ..., sampled: _Optional[int] = ..., collided: _Optional[int] = ..., empty: _Optional[int] = ..., out_of_range: _Optional[int] = ..., approach_rejected: _Optional[int] = ..., unreachable: _Optional[int] = ..., suppressed: _Optional[int] = ..., kept: _Optional[int] = ..., workspace_rejected: _Optional[int] = ..., candidates: _Optional[int] = ..., unseen: _Optional[int] = ...) -> None: ...
 
 class PlanGraspsResponse(_message.Message):
-    __slots__ = ("grasps", "timings", "counts", "plane_a", "plane_b", "plane_c", "plane_d", "ranking", "gripper_name", "gripper", "feature_spec", "grasp_model")
+    __slots__ = ("grasps", "timings", "counts", "plane_a", "plane_b", "plane_c", "plane_d", "ranking", "gripper_name", "gripper", "feature_spec", "grasp_model", "depth_scale", "depth_scale_points")
     GRASPS_FIELD_NUMBER: _ClassVar[int]
     TIMINGS_FIELD_NUMBER: _ClassVar[int]
     COUNTS_FIELD_NUMBER: _ClassVar[int]
@@ -327,6 +341,8 @@ class PlanGraspsResponse(_message.Message):
     GRIPPER_FIELD_NUMBER: _ClassVar[int]
     FEATURE_SPEC_FIELD_NUMBER: _ClassVar[int]
     GRASP_MODEL_FIELD_NUMBER: _ClassVar[int]
+    DEPTH_SCALE_FIELD_NUMBER: _ClassVar[int]
+    DEPTH_SCALE_POINTS_FIELD_NUMBER: _ClassVar[int]
     grasps: _containers.RepeatedCompositeFieldContainer[Grasp]
     timings: _containers.RepeatedCompositeFieldContainer[StageTiming]
     counts: PlanCounts
@@ -339,4 +355,6 @@ class PlanGraspsResponse(_message.Message):
     gripper: GripperGeometry
     feature_spec: str
     grasp_model: str
-    def __init__(self, grasps: _Optional[_Iterable[_Union[Grasp, _Mapping]]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ..., counts: _Optional[_Union[PlanCounts, _Mapping]] = ..., plane_a: _Optional[float] = ..., plane_b: _Optional[float] = ..., plane_c: _Optional[float] = ..., plane_d: _Optional[float] = ..., ranking: _Optional[_Union[Ranking, str]] = ..., gripper_name: _Optional[str] = ..., gripper: _Optional[_Union[GripperGeometry, _Mapping]] = ..., feature_spec: _Optional[str] = ..., grasp_model: _Optional[str] = ...) -> None: ...
+    depth_scale: float
+    depth_scale_points: int
+    def __init__(self, grasps: _Optional[_Iterable[_Union[Grasp, _Mapping]]] = ..., timings: _Optional[_Iterable[_Union[StageTiming, _Mapping]]] = ..., counts: _Optional[_Union[PlanCounts, _Mapping]] = ..., plane_a: _Optional[float] = ..., plane_b: _Optional[float] = ..., plane_c: _Optional[float] = ..., plane_d: _Optional[float] = ..., ranking: _Optional[_Union[Ranking, str]] = ..., gripper_name: _Optional[str] = ..., gripper: _Optional[_Union[GripperGeometry, _Mapping]] = ..., feature_spec: _Optional[str] = ..., grasp_model: _Optional[str] = ..., depth_scale: _Optional[float] = ..., depth_scale_points: _Optional[int] = ...) -> None: ...

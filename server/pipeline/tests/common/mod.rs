@@ -55,6 +55,7 @@ pub fn request(rendered: Rendered) -> PlanRequest {
         frame: rendered.frame,
         world_from_camera: Some(rendered.world_from_camera),
         workspace: None,
+        support_plane: None,
         target: None,
         gripper: GripperChoice::Default,
         perception: PerceptionSettings::default(),
