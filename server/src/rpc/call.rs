@@ -9,6 +9,7 @@ use std::convert::Infallible;
 use std::future::Future;
 use std::pin::Pin;
 use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 use std::task::{Context, Poll};
 use std::time::{Duration, Instant};
 
@@ -20,11 +21,51 @@ use tower::{Layer, Service};
 
 /// Sets its flag when dropped: a handler future dropped (the client gone, the deadline passed)
 /// stops the work it handed to the blocking pool at the work's next check.
-pub struct CancelOnDrop(pub Arc<std::sync::atomic::AtomicBool>);
+struct CancelOnDrop(Arc<AtomicBool>);
 
 impl Drop for CancelOnDrop {
     fn drop(&mut self) {
         self.0.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
+/// Runs a call's `work` on the blocking pool. `cancelled` is set when the call's future is
+/// dropped (the client gone, the deadline passed), and `work` should stop at its next check of
+/// it; the call's slots (`permit`, see [`CallPermit`]) stay taken until `work` returns.
+///
+/// # Errors
+/// The pool's join error when `work` panicked or the runtime is shutting down.
+pub async fn run_blocking<T, F>(
+    permit: Option<CallPermit>,
+    cancelled: Arc<AtomicBool>,
+    work: F,
+) -> Result<T, tokio::task::JoinError>
+where
+    F: FnOnce() -> T + Send + 'static,
+    T: Send + 'static,
+{
+    let _guard = CancelOnDrop(cancelled);
+    tokio::task::spawn_blocking(move || {
+        let _permit = permit;
+        work()
+    })
+    .await
+}
+
+/// An admitted call's slots: its permit of the global pool, and of the heavy pool for a heavy
+/// call. The call layer puts a clone into the request's extensions, and a handler moves it into
+/// the work it hands to the blocking pool: the slots then stay taken until that work stops, even
+/// after the client has gone or the deadline has passed (the work stops at its next check, see
+/// [`CancelOnDrop`]). Otherwise every client that leaves mid-call would free a slot while its
+/// work still ran, and a stream of such clients could run any number of heavy calls at once.
+#[derive(Debug, Clone)]
+pub struct CallPermit(#[allow(dead_code)] Arc<Permits>);
+
+impl CallPermit {
+    /// The call's permit from the request's extensions (`None` for a call the layer did not
+    /// admit: health and reflection, or a handler called directly).
+    pub fn of<T>(request: &mut tonic::Request<T>) -> Option<Self> {
+        request.extensions_mut().remove::<Self>()
     }
 }
 
@@ -147,6 +188,7 @@ where
         // The clone is the one that was made ready (tower's Clone-and-swap idiom).
         let clone = self.inner.clone();
         let mut inner = std::mem::replace(&mut self.inner, clone);
+        let mut request = request;
         Box::pin(async move {
             let start = Instant::now();
             let permit = match permit {
@@ -164,7 +206,11 @@ where
                     ));
                     return Ok(observe(status.into_http(), method, start, None));
                 }
-                Admission::Admitted(permits) => Some(permits),
+                Admission::Admitted(permits) => {
+                    let permit = CallPermit(Arc::new(permits));
+                    request.extensions_mut().insert(permit.clone());
+                    Some(permit)
+                }
                 Admission::Exempt => None,
             };
             if permit.is_some() {
@@ -198,7 +244,8 @@ enum Admission {
     Exempt,
 }
 
-/// What an admitted call holds until its last byte is sent.
+/// What an admitted call holds until its last byte is sent (and any work it handed off ends).
+#[derive(Debug)]
 struct Permits {
     _call: OwnedSemaphorePermit,
     _heavy: Option<OwnedSemaphorePermit>,
@@ -254,7 +301,7 @@ fn observe(
     response: http::Response<Body>,
     method: String,
     start: Instant,
-    permit: Option<Permits>,
+    permit: Option<CallPermit>,
 ) -> http::Response<Body> {
     let (parts, body) = response.into_parts();
     let code = Status::from_header_map(&parts.headers).map(|status| status.code());
@@ -294,7 +341,7 @@ impl Record {
 struct ObservedBody {
     inner: Body,
     record: Option<Record>,
-    _permit: Option<Permits>,
+    _permit: Option<CallPermit>,
 }
 
 impl HttpBody for ObservedBody {
@@ -393,6 +440,66 @@ fn client_timeout(headers: &http::HeaderMap) -> Option<Duration> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[tokio::test]
+    async fn handed_off_work_keeps_the_heavy_slot_after_its_client_leaves() {
+        // Each call's work waits for a release on the blocking pool, as a long PlanGrasps does.
+        let (release, released) = std::sync::mpsc::channel::<()>();
+        let released = Arc::new(std::sync::Mutex::new(released));
+        let (started, mut starts) = tokio::sync::mpsc::unbounded_channel::<()>();
+        let inner = tower::service_fn(move |mut request: http::Request<Body>| {
+            let (released, started) = (Arc::clone(&released), started.clone());
+            async move {
+                let permit = request.extensions_mut().remove::<CallPermit>();
+                assert!(permit.is_some(), "the layer hands the call its permit");
+                run_blocking(permit, Arc::new(AtomicBool::new(false)), move || {
+                    let _ = started.send(());
+                    released.lock().map(|rx| rx.recv()).ok();
+                })
+                .await
+                .ok();
+                Ok::<_, Infallible>(http::Response::new(Body::empty()))
+            }
+        });
+        let mut service = CallLayer::new(CallLimits {
+            concurrency_limit: 8,
+            heavy_concurrency_limit: 1,
+            request_timeout: Duration::from_secs(30),
+            max_message_bytes: 1 << 20,
+        })
+        .layer(inner);
+        let plan = || {
+            http::Request::builder()
+                .uri("/graspd.v1.GraspPlanner/PlanGrasps")
+                .body(Body::empty())
+                .unwrap()
+        };
+        let code = |response: &http::Response<Body>| {
+            Status::from_header_map(response.headers()).map(|status| status.code())
+        };
+        let first = tokio::spawn(service.call(plan()));
+        starts.recv().await.unwrap();
+        // The client goes away: the call's future is dropped while its work goes on.
+        first.abort();
+        assert!(first.await.unwrap_err().is_cancelled());
+        let refused = tokio::time::timeout(Duration::from_secs(5), service.call(plan()))
+            .await
+            .expect("refused at once, not admitted to wait on the work")
+            .unwrap();
+        assert_eq!(code(&refused), Some(Code::ResourceExhausted));
+        // Once the work returns, the slot is free: the next call is admitted and runs.
+        release.send(()).unwrap();
+        release.send(()).unwrap();
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            let response = service.call(plan()).await.unwrap();
+            if code(&response).is_none() {
+                break;
+            }
+            assert!(Instant::now() < deadline, "the slot was never freed");
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    }
 
     #[test]
     fn parses_grpc_timeout() {

@@ -12,7 +12,7 @@ use graspd_pipeline::{
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use tonic::Status;
 
-use super::call::CancelOnDrop;
+use super::call::{CallPermit, run_blocking};
 use super::convert::{count, optional_isometry, pose};
 use super::pb;
 use super::pb::plan_grasps_request as wire;
@@ -30,14 +30,14 @@ pub async fn plan_grasps(
     pipeline: &Pipeline,
     limits: &Limits,
     request: pb::PlanGraspsRequest,
+    permit: Option<CallPermit>,
 ) -> Result<pb::PlanGraspsResponse, ApiError> {
     check_size(&request, limits)?;
     let mut request = parse(request)?;
     let (cancel, flag) = Cancel::new();
     request.cancel = cancel;
-    let _guard = CancelOnDrop(flag);
     let pipeline = pipeline.clone();
-    let out = tokio::task::spawn_blocking(move || pipeline.plan(request)).await??;
+    let out = run_blocking(permit, flag, move || pipeline.plan(request)).await??;
     Ok(response(&out))
 }
 

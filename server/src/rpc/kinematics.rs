@@ -13,7 +13,7 @@ use graspd_pipeline::{Robot, RobotRegistry, RobotSource};
 use nalgebra::Isometry3;
 use tonic::Status;
 
-use super::call::CancelOnDrop;
+use super::call::{CallPermit, run_blocking};
 use super::convert::{
     count, isometry, joints_within_limits, micros, optional_isometry, pose, robot_info, tolerance,
 };
@@ -149,14 +149,15 @@ pub async fn solve_ik(
     registry: &RobotRegistry,
     limits: &Limits,
     request: pb::SolveIkRequest,
+    permit: Option<CallPermit>,
 ) -> Result<pb::SolveIkResponse, ApiError> {
     let call = IkCall::parse(registry, limits, &request)?;
     if call.analytic() && call.targets.len() <= INLINE_ANALYTIC_TARGETS {
         return call.solve(&AtomicBool::new(false));
     }
     let cancelled = Arc::new(AtomicBool::new(false));
-    let _guard = CancelOnDrop(Arc::clone(&cancelled));
-    tokio::task::spawn_blocking(move || call.solve(&cancelled)).await?
+    let flag = Arc::clone(&cancelled);
+    run_blocking(permit, flag, move || call.solve(&cancelled)).await?
 }
 
 /// One target's answer: solved, unreachable or out of time are results; the rest are errors.
@@ -260,6 +261,7 @@ pub async fn register_robot(
     registry: Arc<RobotRegistry>,
     limits: &Limits,
     request: pb::RegisterRobotRequest,
+    permit: Option<CallPermit>,
 ) -> Result<pb::RegisterRobotResponse, ApiError> {
     for (field, value) in [
         ("name", &request.name),
@@ -280,8 +282,11 @@ pub async fn register_robot(
         "joint elements",
     )?;
     let cancelled = Arc::new(AtomicBool::new(false));
-    let _guard = CancelOnDrop(Arc::clone(&cancelled));
-    tokio::task::spawn_blocking(move || register(&registry, &request, &cancelled)).await?
+    let flag = Arc::clone(&cancelled);
+    run_blocking(permit, flag, move || {
+        register(&registry, &request, &cancelled)
+    })
+    .await?
 }
 
 fn register(

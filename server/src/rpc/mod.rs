@@ -19,6 +19,7 @@ use graspd_pipeline::{Pipeline, RobotRegistry};
 
 use crate::learned::{self, ModelKind, ServedModels};
 use crate::limits::Limits;
+use call::CallPermit;
 
 /// The generated protobuf and gRPC code of package `graspd.v1`.
 #[allow(
@@ -76,10 +77,11 @@ impl Planner {
 impl pb::grasp_planner_server::GraspPlanner for Planner {
     async fn solve_ik(
         &self,
-        request: Request<pb::SolveIkRequest>,
+        mut request: Request<pb::SolveIkRequest>,
     ) -> Result<Response<pb::SolveIkResponse>, Status> {
+        let permit = CallPermit::of(&mut request);
         Ok(Response::new(
-            kinematics::solve_ik(self.robots(), &self.limits, request.into_inner()).await?,
+            kinematics::solve_ik(self.robots(), &self.limits, request.into_inner(), permit).await?,
         ))
     }
 
@@ -95,13 +97,15 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
 
     async fn register_robot(
         &self,
-        request: Request<pb::RegisterRobotRequest>,
+        mut request: Request<pb::RegisterRobotRequest>,
     ) -> Result<Response<pb::RegisterRobotResponse>, Status> {
+        let permit = CallPermit::of(&mut request);
         Ok(Response::new(
             kinematics::register_robot(
                 Arc::clone(self.robots()),
                 &self.limits,
                 request.into_inner(),
+                permit,
             )
             .await?,
         ))
@@ -116,10 +120,11 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
 
     async fn plan_grasps(
         &self,
-        request: Request<pb::PlanGraspsRequest>,
+        mut request: Request<pb::PlanGraspsRequest>,
     ) -> Result<Response<pb::PlanGraspsResponse>, Status> {
+        let permit = CallPermit::of(&mut request);
         Ok(Response::new(
-            grasps::plan_grasps(&self.pipeline, &self.limits, request.into_inner()).await?,
+            grasps::plan_grasps(&self.pipeline, &self.limits, request.into_inner(), permit).await?,
         ))
     }
 
