@@ -130,7 +130,7 @@ def test_a_known_table_undoes_a_depth_scale_bias(client: Client, frame: DepthFra
     assert abs(uncorrected.table_plane[3]) > 0.01  # the table found centimetres off
     corrected = client.plan_grasps(**biased, max_grasps=3, support_plane=table)
     assert corrected.depth_scale == pytest.approx(1.03, abs=0.002)
-    assert corrected.depth_scale_points > 50_000
+    assert corrected.depth_scale_points > 10_000
     assert abs(corrected.table_plane[3]) < 0.002
     assert "depth_scale" in corrected.timings_ms
     unbiased = client.plan_grasps(**_depth_kwargs(frame), max_grasps=3, support_plane=table)

@@ -166,6 +166,12 @@ def test_cli_prints_grasps_and_saves_rerun(frames: Frames, recording: Path, serv
     [saved] = folder.glob("graspd-realsense-*.rrd")
     assert saved.read_bytes()[:4] == b"RRF2"
 
+    # With the table plane the server measures each frame's depth-scale factor (1 here: the
+    # recording's depths are the simulator's, unbiased).
+    assert main([*argv, "--frames", "1", "--json", "--support-plane", "0", "0", "1", "0"]) == 0
+    [known] = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert known["depth_scale_factor"] == pytest.approx(1.0, abs=0.003)
+
     assert main([*argv, "--frames", "1"]) == 0
     text = capsys.readouterr().out
     assert "depth scale 0.001 m" in text

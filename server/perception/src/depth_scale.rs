@@ -21,20 +21,25 @@ const PEAK_HALF_WIDTH: usize = 4;
 const SUPPORT_WINDOW: f32 = 0.01;
 /// Fewest support points for a factor to be measured.
 pub const MIN_SUPPORT_POINTS: usize = 500;
+/// Most points the ratios are taken of: a larger frame is sampled evenly (every k-th point),
+/// which leaves tens of thousands of table points in a full frame.
+const MAX_SAMPLED_POINTS: usize = 65_536;
 
 /// The depth-scale factor of a frame: measured depth = `factor` × true depth.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DepthScale {
     /// The factor the frame's depths are off by (1: none).
     pub factor: f32,
-    /// Points whose ratio fell within the support window of the peak (the table seen).
+    /// Sampled points whose ratio fell within the support window of the peak (the table
+    /// seen).
     pub support_points: usize,
 }
 
 /// The depth-scale factor of camera-frame `points` (camera at the origin) seen above
 /// `support_in_camera`, the known support plane in the camera frame with its normal towards the
-/// camera. `None` when the camera is not above the plane, or fewer than
-/// [`MIN_SUPPORT_POINTS`] points lie on it within `1 ± MAX_SCALE_ERROR`.
+/// camera (at most 65 536 of them, evenly sampled). `None` when the camera is not above the
+/// plane, or fewer than [`MIN_SUPPORT_POINTS`] sampled points lie on it within
+/// `1 ± MAX_SCALE_ERROR`.
 #[must_use]
 pub fn depth_scale(points: &[Point3<f32>], support_in_camera: &Plane) -> Option<DepthScale> {
     // The camera's height above the plane; each ray meets the plane at depth ratio 1.
@@ -42,8 +47,10 @@ pub fn depth_scale(points: &[Point3<f32>], support_in_camera: &Plane) -> Option<
     if height.is_nan() || height <= 0.0 {
         return None;
     }
+    let stride = points.len().div_ceil(MAX_SAMPLED_POINTS).max(1);
     let ratios: Vec<f32> = points
         .iter()
+        .step_by(stride)
         .filter_map(|p| {
             // −n·p / h: the measured distance over the plane's distance along p's ray.
             let ratio = -support_in_camera.normal.dot(&p.coords) / height;

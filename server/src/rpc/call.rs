@@ -444,16 +444,16 @@ mod tests {
     #[tokio::test]
     async fn handed_off_work_keeps_the_heavy_slot_after_its_client_leaves() {
         // Each call's work waits for a release on the blocking pool, as a long PlanGrasps does.
-        let (release, released) = std::sync::mpsc::channel::<()>();
+        let (release, released) = std::sync::mpsc::sync_channel::<()>(4);
         let released = Arc::new(std::sync::Mutex::new(released));
-        let (started, mut starts) = tokio::sync::mpsc::unbounded_channel::<()>();
+        let (started, mut starts) = tokio::sync::mpsc::channel::<()>(4);
         let inner = tower::service_fn(move |mut request: http::Request<Body>| {
             let (released, started) = (Arc::clone(&released), started.clone());
             async move {
                 let permit = request.extensions_mut().remove::<CallPermit>();
                 assert!(permit.is_some(), "the layer hands the call its permit");
                 run_blocking(permit, Arc::new(AtomicBool::new(false)), move || {
-                    let _ = started.send(());
+                    let _ = started.try_send(());
                     released.lock().map(|rx| rx.recv()).ok();
                 })
                 .await

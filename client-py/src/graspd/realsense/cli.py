@@ -77,6 +77,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--workspace", type=float, nargs=6,
                      metavar=("XMIN", "YMIN", "ZMIN", "XMAX", "YMAX", "ZMAX"),
                      help="workspace box in the world frame, metres")
+    run.add_argument("--support-plane", type=float, nargs=4, metavar=("A", "B", "C", "D"),
+                     help="the table as A*x + B*y + C*z + D = 0 in the world frame, normal up "
+                          "(needs --camera-pose): the server measures and undoes each frame's "
+                          "depth-scale bias against it")
     run.add_argument("--max-grasps", type=int, default=10, help="grasps asked for (10)")
     run.add_argument("--top", type=int, default=5, help="grasps printed per frame (5)")
     run.add_argument("--gripper", default="franka_hand", help="gripper name (franka_hand)")
@@ -114,6 +118,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--every: expected >= 1")
     if args.frames is not None and args.frames < 1:
         parser.error("--frames: expected >= 1")
+    if args.support_plane and not args.camera_pose:
+        parser.error("--support-plane: the plane is in the world frame; give --camera-pose too")
     write = sys.stdout.write
     logger: RerunLogger | None = None
     planned = failed = 0
@@ -126,6 +132,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             plan_kwargs["world_from_camera"] = pose
         if args.workspace:
             plan_kwargs["workspace"] = np.reshape(args.workspace, (2, 3))
+        if args.support_plane:
+            plan_kwargs["support_plane"] = tuple(args.support_plane)
         try:
             rerun = parse_rerun_target(args.rerun)
         except ValueError as error:
@@ -161,6 +169,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         record["grasps"] = [_grasp_json(i + 1, g)
                                             for i, g in enumerate(plan.grasps[:args.top])]
                         record["num_grasps"] = len(plan.grasps)
+                        if args.support_plane:
+                            record["depth_scale_factor"] = plan.depth_scale
                         record["total_ms"] = sum(plan.timings_ms.values())
                     else:
                         record["error"] = str(result)
