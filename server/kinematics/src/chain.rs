@@ -54,7 +54,7 @@ impl JointLimits {
     /// The middle of the range, 0 for unbounded sides.
     pub fn mid(&self) -> f64 {
         let (lo, hi) = self.sampling_range();
-        0.5 * (lo + hi)
+        0.5 * lo + 0.5 * hi
     }
 
     /// The finite range random configurations are drawn from: the limits, with an infinite side
@@ -71,6 +71,21 @@ impl JointLimits {
             std::f64::consts::PI
         };
         (lo, hi)
+    }
+
+    /// A value drawn uniformly from [`Self::sampling_range`]. Limits so far apart that their
+    /// difference overflows (finite, but beyond ±9·10³⁰⁷) are drawn about the middle with
+    /// half-widths instead of failing.
+    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> f64 {
+        let (lo, hi) = self.sampling_range();
+        if hi <= lo {
+            lo
+        } else if ((hi - lo) * 2.0).is_finite() {
+            rng.random_range(lo..=hi)
+        } else {
+            let (middle, half) = (0.5 * lo + 0.5 * hi, 0.5 * hi - 0.5 * lo);
+            (middle + half * rng.random_range(-1.0..=1.0)).clamp(lo, hi)
+        }
     }
 
     /// `value` clamped into the limits.
@@ -380,17 +395,7 @@ impl Chain {
     }
 
     pub(crate) fn random_values<R: Rng + ?Sized>(&self, rng: &mut R) -> Vec<f64> {
-        self.joints
-            .iter()
-            .map(|j| {
-                let (lo, hi) = j.limits.sampling_range();
-                if hi > lo {
-                    rng.random_range(lo..=hi)
-                } else {
-                    lo
-                }
-            })
-            .collect()
+        self.joints.iter().map(|j| j.limits.sample(rng)).collect()
     }
 
     /// Forward kinematics: `base_from_tcp` for joint values `q` (TCP offset applied).
@@ -628,6 +633,26 @@ mod tests {
             Err(JointError::OutOfLimits { index: 3, .. })
         ));
         assert!(chain.check_limits(&chain.mid_configuration()).is_ok());
+    }
+
+    #[test]
+    fn limits_of_any_finite_width_are_sampled_and_halved_within_them() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for (lower, upper) in [(-f64::MAX, f64::MAX), (1e300, f64::MAX), (-1.0, 2.0)] {
+            let limits = JointLimits { lower, upper };
+            assert!(limits.contains(limits.mid()), "{limits:?}");
+            for _ in 0..100 {
+                let value = limits.sample(&mut rng);
+                assert!(
+                    value.is_finite() && limits.contains(value),
+                    "{limits:?}: {value}"
+                );
+            }
+        }
+        assert_eq!(
+            JointLimits::UNBOUNDED.sampling_range(),
+            (-std::f64::consts::PI, std::f64::consts::PI)
+        );
     }
 
     #[test]
