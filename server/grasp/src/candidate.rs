@@ -87,7 +87,7 @@ pub struct Scratch {
 pub struct PlacementParams {
     /// Fingertip depths to try, deepest first (grasp-frame x of the fingertips relative to the
     /// frame origin handed in).
-    pub tips: Tips,
+    pub tips: [f32; 3],
     /// Fewest points between the fingers.
     pub min_points: u32,
     /// Margin kept between the object and the fingers' full opening.
@@ -96,102 +96,6 @@ pub struct PlacementParams {
     pub table_clearance: f32,
     /// The frame family the candidates are reported as.
     pub source: Source,
-}
-
-/// Kept between the fingers and the table's clearance when a placement stops at the table.
-const TABLE_TIP_MARGIN: f32 = 0.000_5;
-/// A placement stops at the table only when its approach points down at least this much (the
-/// cosine with the table's normal: within 60° of straight down).
-const TABLE_TIP_MIN_DESCENT: f32 = 0.5;
-
-/// The fingertip depths one placement tries, deepest first: its family's own, and, when the
-/// table stops every one of them, the deepest at which the fingers keep their clearance above
-/// the table. That last one is how an object lower than the family's shallowest reach (a plate
-/// lying flat, a flat box) is grasped at all: the hand comes down until the table stops it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Tips {
-    depths: [f32; 4],
-    len: usize,
-}
-
-impl Tips {
-    /// A family's three depths, deepest first.
-    #[must_use]
-    pub const fn new(depths: [f32; 3]) -> Self {
-        Self {
-            depths: [depths[0], depths[1], depths[2], 0.0],
-            len: 3,
-        }
-    }
-
-    /// The depths, deepest first.
-    #[must_use]
-    pub fn as_slice(&self) -> &[f32] {
-        self.depths.get(..self.len).unwrap_or(&[])
-    }
-}
-
-impl PlacementParams {
-    /// These settings for a hand at `origin` with axes `rotation` (x the approach) over
-    /// `scene`: the table's stop is added to the depths when the table stops every one of them
-    /// (see [`Tips`]).
-    #[must_use]
-    pub fn at(
-        &self,
-        scene: &GraspScene,
-        gripper: &Gripper,
-        origin: &Point3<f32>,
-        rotation: &Rotation3<f32>,
-    ) -> Self {
-        let mut placed = *self;
-        if let Some(plane) = &scene.table
-            && let Some(stop) = table_tip(plane, gripper, origin, rotation, self.table_clearance)
-            && self.tips.as_slice().iter().all(|&tip| tip > stop)
-            && let Some(slot) = placed.tips.depths.get_mut(self.tips.len)
-        {
-            *slot = stop;
-            placed.tips.len += 1;
-        }
-        placed
-    }
-}
-
-/// The deepest fingertip depth at which the fingers, fully open and centred, stay
-/// `clearance` (and a half-millimetre margin) above `plane`; `None` unless the approach points
-/// down towards it.
-fn table_tip(
-    plane: &Plane,
-    gripper: &Gripper,
-    origin: &Point3<f32>,
-    rotation: &Rotation3<f32>,
-    clearance: f32,
-) -> Option<f32> {
-    let normal = plane.normal.into_inner();
-    let axes = [
-        rotation * Vector3::x(),
-        rotation * Vector3::y(),
-        rotation * Vector3::z(),
-    ];
-    // Height gained per metre of fingertip depth (negative: the hand goes down).
-    let descent = normal.dot(&axes[0]);
-    if descent > -TABLE_TIP_MIN_DESCENT {
-        return None;
-    }
-    // The fingers' lowest point above the plane with the tips at depth 0.
-    let lowest = gripper
-        .boxes(0.0, gripper.max_width, 0.0)
-        .fingers
-        .iter()
-        .map(|(centre, half)| {
-            let reach: f32 = axes
-                .iter()
-                .zip(half.iter())
-                .map(|(axis, h)| normal.dot(axis).abs() * h)
-                .sum();
-            plane.signed_distance(&(origin + rotation * centre)) - reach
-        })
-        .fold(f32::INFINITY, f32::min);
-    Some((lowest - clearance - TABLE_TIP_MARGIN) / -descent)
 }
 
 fn vec3(v: &Vector3<f32>) -> Vec3 {
@@ -206,7 +110,7 @@ pub fn gather(
     gripper: &Gripper,
     origin: &Point3<f32>,
     rotation: &Rotation3<f32>,
-    tips: &[f32],
+    tips: &[f32; 3],
     scratch: &mut Scratch,
 ) {
     let (tip_lo, tip_hi) = tips
@@ -259,7 +163,7 @@ pub fn table_blocks(
     gripper: &Gripper,
     origin: &Point3<f32>,
     rotation: &Rotation3<f32>,
-    tips: &[f32],
+    tips: &[f32; 3],
 ) -> bool {
     let Some(plane) = &scene.table else {
         return false;
@@ -283,8 +187,8 @@ pub fn table_blocks(
 /// Checks the hand at `origin` with axes `rotation` (columns x = approach, y = closing, z) over
 /// the gathered points; returns the best placement or why there is none.
 ///
-/// Fingertip depths are tried in order (see [`PlacementParams::at`]); at each, the closing
-/// region must hold [`PlacementParams::min_points`], the span between the outermost points must fit the opening,
+/// Fingertip depths are tried in order; at each, the closing region must hold
+/// [`PlacementParams::min_points`], the span between the outermost points must fit the opening,
 /// the hand centred on that span must be free of points and of the table, and `accept` (the
 /// caller's checks, dearest last) must admit the candidate. The first depth that passes makes
 /// the candidate. Otherwise the error is why the last depth with enough points failed
@@ -311,7 +215,7 @@ pub fn place(
         rotation: *rotation,
         parry_rotation: parry_rotation(rotation),
     };
-    for &tip in params.tips.as_slice() {
+    for &tip in &params.tips {
         let closing = ClosingRegion::new(gripper.boxes(tip, opening, 0.0).closing);
         let span = closing.span(&scratch.local);
         if span.count < params.min_points {
@@ -557,7 +461,7 @@ pub(crate) mod tests {
 
     fn params() -> PlacementParams {
         PlacementParams {
-            tips: Tips::new([0.03, 0.02, 0.01]),
+            tips: [0.03, 0.02, 0.01],
             min_points: 10,
             width_margin: 0.002,
             table_clearance: 0.002,
@@ -573,18 +477,16 @@ pub(crate) mod tests {
     ) -> Result<Candidate, Rejection> {
         let g = Gripper::franka_hand();
         let mut scratch = Scratch::default();
-        let params = params.at(scene, &g, origin, &top_down());
-        gather(
+        gather(scene, &g, origin, &top_down(), &params.tips, &mut scratch);
+        place(
             scene,
             &g,
             origin,
             &top_down(),
-            params.tips.as_slice(),
-            &mut scratch,
-        );
-        place(scene, &g, origin, &top_down(), &params, &scratch, &|_| {
-            Ok(())
-        })
+            params,
+            &scratch,
+            &|_| Ok(()),
+        )
     }
 
     #[test]
@@ -602,87 +504,21 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn a_hand_beside_the_cube_is_empty_and_one_reaching_into_the_table_stops_above_it() {
+    fn a_hand_beside_the_cube_is_empty_and_one_in_the_table_collides() {
         let scene = cube_scene();
         let beside = Point3::new(0.2, 0.0, 0.04);
         assert_eq!(
             place_top_down(&scene, &beside, &params()),
             Err(Rejection::Empty)
         );
-        // Reaching 5–6 cm below the 4 cm top face puts every fingertip depth under the table:
-        // the hand comes down until the table stops it, its clearance (2 mm) and margin kept.
+        // Reaching 5 cm below the top face puts the fingertips under the table.
         let deep = PlacementParams {
-            tips: Tips::new([0.06, 0.055, 0.05]),
+            tips: [0.06, 0.055, 0.05],
             ..params()
         };
-        let origin = Point3::new(0.0, 0.0, 0.04);
-        let g = Gripper::franka_hand();
-        let at = deep.at(&scene, &g, &origin, &top_down());
-        assert_eq!(at.tips.as_slice().len(), 4);
-        let stop = at.tips.as_slice()[3];
-        assert!(
-            (stop - (0.04 - 0.002 - TABLE_TIP_MARGIN)).abs() < 1e-6,
-            "{stop}"
-        );
-        let placed = place_top_down(&scene, &origin, &deep).unwrap();
-        let fingertip_height = 0.04 - stop;
-        assert!(fingertip_height >= 0.002, "{fingertip_height}");
-        assert!((placed.width - 0.04).abs() < 1e-5);
-        // Without a table nothing stops the hand, and no depth is added.
-        let open = GraspScene::new(
-            scene.points.clone(),
-            scene.normals.clone(),
-            scene.labels.clone(),
-            None,
-        )
-        .unwrap();
-        assert_eq!(deep.at(&open, &g, &origin, &top_down()).tips, deep.tips);
-        // A hand coming in sideways is not stopped by the table either.
-        let sideways = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[
-            Vector3::x(),
-            Vector3::y(),
-            Vector3::z(),
-        ]));
-        assert_eq!(deep.at(&scene, &g, &origin, &sideways).tips, deep.tips);
-    }
-
-    #[test]
-    fn a_plate_lower_than_every_reach_is_grasped_with_the_tips_above_the_table() {
-        // A 6 cm × 4 cm plate, 8 mm thick, lying on the table: its top face at 8 mm, its edges
-        // below. Every fixed depth (1–3 cm past the top face) is under the table.
-        let mut points = Vec::new();
-        let mut normals = Vec::new();
-        for i in 0..=30 {
-            for j in 0..=20 {
-                points.push(Point3::new(
-                    -0.03 + 0.002 * i as f32,
-                    -0.02 + 0.002 * j as f32,
-                    0.008,
-                ));
-                normals.push(Vector3::z());
-            }
-        }
-        for k in 0..4 {
-            for j in 0..=20 {
-                let z = 0.002 * k as f32;
-                let y = -0.02 + 0.002 * j as f32;
-                points.extend([Point3::new(-0.03, y, z), Point3::new(0.03, y, z)]);
-                normals.extend([-Vector3::x(), Vector3::x()]);
-            }
-        }
-        let n = points.len();
-        let table = Plane {
-            normal: Vector3::z_axis(),
-            d: 0.0,
-        };
-        let scene = GraspScene::new(points, normals, vec![Some(0); n], Some(table)).unwrap();
-        let placed = place_top_down(&scene, &Point3::new(0.0, 0.0, 0.008), &params()).unwrap();
-        assert!((placed.width - 0.06).abs() < 1e-5, "{placed:?}");
-        // The fingertips end at the table's clearance and margin, not below.
-        let tip_height = placed.world_from_grasp.translation.vector.z - placed.depth;
-        assert!(
-            (tip_height - (0.002 + TABLE_TIP_MARGIN)).abs() < 1e-4,
-            "{tip_height}"
+        assert_eq!(
+            place_top_down(&scene, &Point3::new(0.0, 0.0, 0.04), &deep),
+            Err(Rejection::Collided)
         );
     }
 
@@ -723,7 +559,7 @@ pub(crate) mod tests {
             &g,
             &origin,
             &top_down(),
-            params().tips.as_slice(),
+            &params().tips,
             &mut scratch,
         );
         let deepest = place(
@@ -775,24 +611,13 @@ pub(crate) mod tests {
         // The cube's top is at 4 cm; a fingertip 3.7 cm below it stops 3 mm above the table
         // (clear of the 2 mm clearance), one 3.9 cm below it stops 1 mm above (too close).
         let scene = cube_scene();
-        let g = Gripper::franka_hand();
         let origin = Point3::new(0.0, 0.0, 0.04);
-        let mut scratch = Scratch::default();
         for (tip, clear) in [(0.037, true), (0.039, false)] {
-            // The depth as given, without the table's stop.
             let at = PlacementParams {
-                tips: Tips::new([tip; 3]),
+                tips: [tip; 3],
                 ..params()
             };
-            gather(
-                &scene,
-                &g,
-                &origin,
-                &top_down(),
-                at.tips.as_slice(),
-                &mut scratch,
-            );
-            let placed = place(&scene, &g, &origin, &top_down(), &at, &scratch, &|_| Ok(()));
+            let placed = place_top_down(&scene, &origin, &at);
             if clear {
                 assert!(placed.is_ok(), "tip {tip}: {placed:?}");
             } else {

@@ -14,7 +14,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::candidate::{self, Candidate, PlacementParams, Rejection, Scratch, Source, Tips};
+use crate::candidate::{self, Candidate, PlacementParams, Rejection, Scratch, Source};
 use crate::constraints::Constraints;
 use crate::counts::GraspCounts;
 use crate::gripper::Gripper;
@@ -220,14 +220,14 @@ impl<'a> FrameSearch<'a> {
         camera_in_world: &'a Point3<f32>,
     ) -> Self {
         let normal_aligned = PlacementParams {
-            tips: Tips::new([0.03, 0.02, 0.01]),
+            tips: [0.03, 0.02, 0.01],
             min_points: params.min_points_in_hand,
             width_margin: 0.002,
             table_clearance: 0.002,
             source: Source::NormalAligned,
         };
         let along_normal = PlacementParams {
-            tips: Tips::new([0.02, 0.01, 0.0].map(|t| t + gripper.tcp_to_fingertip)),
+            tips: [0.02, 0.01, 0.0].map(|t| t + gripper.tcp_to_fingertip),
             source: Source::AlongNormal,
             ..normal_aligned
         };
@@ -384,15 +384,11 @@ impl<'a> FrameSearch<'a> {
         if !self.constraints.approach_ok(&(rotation * Vector3::x())) {
             return Err(Rejection::Approach);
         }
-        let placement = placement.at(scene, gripper, centre, rotation);
-        let tips = placement.tips.as_slice();
-        if candidate::table_blocks(scene, gripper, centre, rotation, tips) {
+        if candidate::table_blocks(scene, gripper, centre, rotation, &placement.tips) {
             return Err(Rejection::Collided);
         }
-        candidate::gather(scene, gripper, centre, rotation, tips, scratch);
-        candidate::place(
-            scene, gripper, centre, rotation, &placement, scratch, accept,
-        )
+        candidate::gather(scene, gripper, centre, rotation, &placement.tips, scratch);
+        candidate::place(scene, gripper, centre, rotation, placement, scratch, accept)
     }
 }
 
