@@ -25,7 +25,6 @@ use crate::rpc::call::{CallLayer, CallLimits, DURATION_SECONDS};
 use crate::rpc::pb::grasp_planner_server::GraspPlannerServer;
 use crate::rpc::{Planner, pb};
 
-/// Buckets of the call-duration histogram, seconds: 100 µs … 30 s.
 /// HTTP/2 flow-control windows. The HTTP/2 layer ends a connection (GOAWAY, "too many small
 /// DATA frames") once the framing overhead of the small frames it holds unread passes half the
 /// connection window. A stream's window bounds what one stream can leave unread, so with a
@@ -35,6 +34,7 @@ use crate::rpc::{Planner, pb};
 const STREAM_WINDOW_BYTES: u32 = 256 * 1024;
 const CONNECTION_WINDOW_BYTES: u32 = 16 * 1024 * 1024;
 
+/// Buckets of the call-duration histogram, seconds: 100 µs … 30 s.
 const DURATION_BUCKETS: [f64; 14] = [
     0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1.0, 5.0, 30.0,
 ];

@@ -8,8 +8,9 @@
 //! radius queries. With a known support plane, [`depth_scale`] measures the frame's depth-scale
 //! bias against it first and [`undo_depth_scale`] removes it. [`depth_view`] turns the decoded
 //! frame into a [`DepthView`]: the space the camera saw free and the space its surfaces hide
-//! (from the depth image itself, or from a packed cloud's virtual image). The box, plane and view types, [`Aabb`], [`Plane`] and
-//! [`DepthView`], are `graspd_geometry`'s, re-exported (the grasp planner uses the same ones).
+//! (from the depth image itself, or from a packed cloud's virtual image). The box, plane and
+//! view types, [`Aabb`], [`Plane`] and [`DepthView`], are `graspd_geometry`'s, re-exported (the
+//! grasp planner uses the same ones).
 //!
 //! Conventions: metres, radians, right-handed; the camera frame is the optical frame (x right,
 //! y down, z forward). This crate knows nothing of gRPC: the rpc layer converts protobuf into

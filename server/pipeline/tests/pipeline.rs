@@ -113,7 +113,7 @@ fn a_known_support_plane_undoes_the_depth_scale_bias() {
 }
 
 #[test]
-fn a_support_plane_above_the_camera_is_refused() {
+fn a_support_plane_facing_away_from_the_camera_is_refused() {
     let mut request = common::request(frame());
     request.support_plane = Some(table().flipped());
     let err = common::pipeline().plan(request).unwrap_err();

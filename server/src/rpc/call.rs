@@ -13,6 +13,7 @@ use std::sync::atomic::AtomicBool;
 use std::task::{Context, Poll};
 use std::time::{Duration, Instant};
 
+use graspd_perception::Cancel;
 use http_body::{Body as HttpBody, Frame, SizeHint};
 use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 use tonic::body::Body;
@@ -29,25 +30,26 @@ impl Drop for CancelOnDrop {
     }
 }
 
-/// Runs a call's `work` on the blocking pool. `cancelled` is set when the call's future is
-/// dropped (the client gone, the deadline passed), and `work` should stop at its next check of
-/// it; the call's slots (`permit`, see [`CallPermit`]) stay taken until `work` returns.
+/// Runs a call's `work` on the blocking pool with the call's cancellation token, which is
+/// cancelled when the call's future is dropped (the client gone, the deadline passed); `work`
+/// should stop at its next check of it. The call's slots (`permit`, see [`CallPermit`]) stay
+/// taken until `work` returns.
 ///
 /// # Errors
 /// The pool's join error when `work` panicked or the runtime is shutting down.
 pub async fn run_blocking<T, F>(
     permit: Option<CallPermit>,
-    cancelled: Arc<AtomicBool>,
     work: F,
 ) -> Result<T, tokio::task::JoinError>
 where
-    F: FnOnce() -> T + Send + 'static,
+    F: FnOnce(Cancel) -> T + Send + 'static,
     T: Send + 'static,
 {
-    let _guard = CancelOnDrop(cancelled);
+    let (cancel, flag) = Cancel::new();
+    let _guard = CancelOnDrop(flag);
     tokio::task::spawn_blocking(move || {
         let _permit = permit;
-        work()
+        work(cancel)
     })
     .await
 }
@@ -452,7 +454,7 @@ mod tests {
             async move {
                 let permit = request.extensions_mut().remove::<CallPermit>();
                 assert!(permit.is_some(), "the layer hands the call its permit");
-                run_blocking(permit, Arc::new(AtomicBool::new(false)), move || {
+                run_blocking(permit, move |_| {
                     let _ = started.try_send(());
                     released.lock().map(|rx| rx.recv()).ok();
                 })

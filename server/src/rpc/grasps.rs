@@ -34,10 +34,12 @@ pub async fn plan_grasps(
 ) -> Result<pb::PlanGraspsResponse, ApiError> {
     check_size(&request, limits)?;
     let mut request = parse(request)?;
-    let (cancel, flag) = Cancel::new();
-    request.cancel = cancel;
     let pipeline = pipeline.clone();
-    let out = run_blocking(permit, flag, move || pipeline.plan(request)).await??;
+    let out = run_blocking(permit, move |cancel| {
+        request.cancel = cancel;
+        pipeline.plan(request)
+    })
+    .await??;
     Ok(response(&out))
 }
 

@@ -3,12 +3,12 @@
 //! robot registry, and converts the answer.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use graspd_kinematics::{
     Chain, IkError, IkMode, IkOutcome, IkRequest, SolutionSet, Tolerance, UnreachableReason,
 };
+use graspd_perception::Cancel;
 use graspd_pipeline::{Robot, RobotRegistry, RobotSource};
 use nalgebra::Isometry3;
 use tonic::Status;
@@ -126,11 +126,11 @@ impl IkCall {
         self.ik.mode != IkMode::Numerical && self.chain.is_ur_like()
     }
 
-    /// Solves every target in order, stopping when `cancelled` is set.
-    fn solve(&self, cancelled: &AtomicBool) -> Result<pb::SolveIkResponse, ApiError> {
+    /// Solves every target in order, stopping once `cancel` is cancelled.
+    fn solve(&self, cancel: &Cancel) -> Result<pb::SolveIkResponse, ApiError> {
         let mut results = Vec::with_capacity(self.targets.len());
         for target in &self.targets {
-            if cancelled.load(Ordering::Relaxed) {
+            if cancel.is_cancelled() {
                 return Err(Status::cancelled("SolveIK: the call was cancelled").into());
             }
             results.push(ik_result(graspd_kinematics::solve(
@@ -153,11 +153,9 @@ pub async fn solve_ik(
 ) -> Result<pb::SolveIkResponse, ApiError> {
     let call = IkCall::parse(registry, limits, &request)?;
     if call.analytic() && call.targets.len() <= INLINE_ANALYTIC_TARGETS {
-        return call.solve(&AtomicBool::new(false));
+        return call.solve(&Cancel::default());
     }
-    let cancelled = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&cancelled);
-    run_blocking(permit, flag, move || call.solve(&cancelled)).await?
+    run_blocking(permit, move |cancel| call.solve(&cancel)).await?
 }
 
 /// One target's answer: solved, unreachable or out of time are results; the rest are errors.
@@ -281,18 +279,13 @@ pub async fn register_robot(
         request.urdf.matches("<joint").count(),
         "joint elements",
     )?;
-    let cancelled = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&cancelled);
-    run_blocking(permit, flag, move || {
-        register(&registry, &request, &cancelled)
-    })
-    .await?
+    run_blocking(permit, move |cancel| register(&registry, &request, &cancel)).await?
 }
 
 fn register(
     registry: &RobotRegistry,
     request: &pb::RegisterRobotRequest,
-    cancelled: &AtomicBool,
+    cancel: &Cancel,
 ) -> Result<pb::RegisterRobotResponse, ApiError> {
     let chain = Chain::from_urdf(&request.urdf, &request.base_link, &request.tip_link)?;
     let tcp = optional_isometry("tip_from_tcp", request.tip_from_tcp.as_ref())?;
@@ -310,7 +303,7 @@ fn register(
     );
     let robot =
         registry.register_unless(&request.name, chain, &source, request.replace, &|| {
-            cancelled.load(Ordering::Relaxed)
+            cancel.is_cancelled()
         })?;
     tracing::info!(robot = %robot.name, dof = robot.chain.dof(), analytic = robot.chain.is_ur_like(), "robot registered");
     Ok(pb::RegisterRobotResponse {

@@ -265,17 +265,15 @@ fn invalid_requests(robot: &str, policy: &str) -> Vec<Call> {
             batch_size,
         })
     };
-    let small = |bytes: usize| depth_image(64, 48, 60.0, vec![0; bytes], 0.001);
-    let cloud = |xyz: Vec<u8>| {
-        plan(pb::plan_grasps_request::Input::PointCloud(pb::PointCloud {
-            xyz: Bytes::from(xyz),
-            rgb: Bytes::new(),
-        }))
+    // A 64 × 48 uint16 image, its `bytes` not necessarily the size its intrinsics say.
+    let small = |fx: f64, bytes: usize, depth_scale: f64| {
+        depth_image(square_pixels(64, 48, fx), vec![0; bytes], depth_scale)
     };
+    let valid = 64 * 48 * 2;
     let with = |change: fn(&mut pb::PlanGraspsRequest)| {
         let mut request = pb::PlanGraspsRequest {
             input: Some(pb::plan_grasps_request::Input::DepthImage(small(
-                64 * 48 * 2,
+                60.0, valid, 0.001,
             ))),
             ..Default::default()
         };
@@ -290,31 +288,11 @@ fn invalid_requests(robot: &str, policy: &str) -> Vec<Call> {
         step(policy, vec![0.0; 7], 2),
         step(policy, Vec::new(), 0),
         Call::PlanGrasps(Box::default()),
-        plan(pb::plan_grasps_request::Input::DepthImage(small(
-            64 * 48 * 2 - 1,
-        ))),
-        plan(pb::plan_grasps_request::Input::DepthImage(depth_image(
-            64,
-            48,
-            -60.0,
-            vec![0; 64 * 48 * 2],
-            0.001,
-        ))),
-        plan(pb::plan_grasps_request::Input::DepthImage(depth_image(
-            64,
-            48,
-            60.0,
-            vec![0; 64 * 48 * 2],
-            f64::NAN,
-        ))),
-        plan(pb::plan_grasps_request::Input::DepthImage(depth_image(
-            0,
-            48,
-            60.0,
-            Vec::new(),
-            0.001,
-        ))),
-        cloud(vec![0; 12 * 100 + 5]),
+        plan_depth(small(60.0, valid - 1, 0.001)),
+        plan_depth(small(-60.0, valid, 0.001)),
+        plan_depth(small(60.0, valid, f64::NAN)),
+        plan_depth(depth_image(square_pixels(0, 48, 60.0), Vec::new(), 0.001)),
+        plan_cloud(vec![0; 12 * 100 + 5]),
         with(|r| {
             r.grasp = Some(pb::GraspParams {
                 friction: f64::NAN,
@@ -345,17 +323,12 @@ fn oversized_requests(robot: &str) -> Vec<Call> {
             targets_in_base: vec![target(0.4, 0.1, 0.3); OVERSIZED_TARGETS],
             ..Default::default()
         }),
-        plan(pb::plan_grasps_request::Input::DepthImage(depth_image(
-            width,
-            height,
-            900.0,
+        plan_depth(depth_image(
+            square_pixels(width, height, 900.0),
             vec![0x20_u8; pixels],
             0.001,
-        ))),
-        plan(pb::plan_grasps_request::Input::PointCloud(pb::PointCloud {
-            xyz: Bytes::from(vec![0_u8; OVERSIZED_MESSAGE_BYTES]),
-            rgb: Bytes::new(),
-        })),
+        )),
+        plan_cloud(vec![0_u8; OVERSIZED_MESSAGE_BYTES]),
     ]
 }
 
@@ -364,23 +337,26 @@ fn target(x: f64, y: f64, z: f64) -> pb::Pose {
     pose(&Isometry3::translation(x, y, z))
 }
 
-/// A uint16 depth image of `width × height` (square pixels `fx`, centred principal point).
+/// Pinhole intrinsics of `width × height` with square pixels `fx` and a centred principal point.
+fn square_pixels(width: u32, height: u32, fx: f64) -> pb::CameraIntrinsics {
+    pb::CameraIntrinsics {
+        width,
+        height,
+        fx,
+        fy: fx,
+        cx: f64::from(width) / 2.0,
+        cy: f64::from(height) / 2.0,
+    }
+}
+
+/// A uint16 depth image, `depth_scale` metres a unit.
 fn depth_image(
-    width: u32,
-    height: u32,
-    fx: f64,
+    intrinsics: pb::CameraIntrinsics,
     data: Vec<u8>,
     depth_scale: f64,
 ) -> pb::DepthImage {
     pb::DepthImage {
-        intrinsics: Some(pb::CameraIntrinsics {
-            width,
-            height,
-            fx,
-            fy: fx,
-            cx: f64::from(width) / 2.0,
-            cy: f64::from(height) / 2.0,
-        }),
+        intrinsics: Some(intrinsics),
         encoding: i32::from(pb::DepthEncoding::Uint16),
         data: Bytes::from(data),
         depth_scale,
@@ -388,10 +364,21 @@ fn depth_image(
     }
 }
 
-/// A PlanGrasps call on `input`, every other setting at the server's default.
-fn plan(input: pb::plan_grasps_request::Input) -> Call {
+/// A PlanGrasps call on `image`, every other field left to the server.
+fn plan_depth(image: pb::DepthImage) -> Call {
     Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
-        input: Some(input),
+        input: Some(pb::plan_grasps_request::Input::DepthImage(image)),
+        ..Default::default()
+    }))
+}
+
+/// A PlanGrasps call on the packed cloud `xyz`, every other field left to the server.
+fn plan_cloud(xyz: Vec<u8>) -> Call {
+    Call::PlanGrasps(Box::new(pb::PlanGraspsRequest {
+        input: Some(pb::plan_grasps_request::Input::PointCloud(pb::PointCloud {
+            xyz: Bytes::from(xyz),
+            rgb: Bytes::new(),
+        })),
         ..Default::default()
     }))
 }
@@ -426,13 +413,11 @@ fn plan_request(rng: &mut ChaCha8Rng, seed: u64) -> pb::PlanGraspsRequest {
     let k = scene.intrinsics;
     let depth = scene.render().uint16_millimetres();
     pb::PlanGraspsRequest {
-        input: Some(pb::plan_grasps_request::Input::DepthImage(pb::DepthImage {
-            intrinsics: Some(camera_intrinsics(&k)),
-            encoding: i32::from(pb::DepthEncoding::Uint16),
-            data: Bytes::from(depth),
-            depth_scale: 0.001,
-            rgb: Bytes::new(),
-        })),
+        input: Some(pb::plan_grasps_request::Input::DepthImage(depth_image(
+            camera_intrinsics(&k),
+            depth,
+            0.001,
+        ))),
         world_from_camera: Some(pose(&scene.world_from_camera)),
         seed,
         ..Default::default()
