@@ -26,6 +26,7 @@ ENV LIBTORCH_USE_PYTORCH=1 \
     PATH=/opt/torch/bin:${PATH}
 WORKDIR /src
 COPY Cargo.toml Cargo.lock clippy.toml ./
+COPY .cargo ./.cargo
 COPY proto ./proto
 COPY server ./server
 RUN cargo build --release --locked -p graspd

@@ -96,10 +96,12 @@ def test_metrics_count_the_calls_made(server: ServerProcess, client: Client) -> 
     assert count >= 3
 
 
-def test_version_reports_libtorch_and_cuda() -> None:
+def test_version_reports_libtorch_cuda_and_the_heap() -> None:
     out = subprocess.run([str(default_binary()), "--version"], capture_output=True, text=True,
                          check=True, env={"PATH": "/usr/bin:/bin"}).stdout
-    assert re.match(r"graspd \d+\.\d+\.\d+ \(libtorch 2\.13\.0, CUDA available: (yes|no)\)", out)
+    assert re.match(r"graspd \d+\.\d+\.\d+ \(libtorch 2\.13\.0, CUDA available: (yes|no), "
+                    r"heap: jemalloc \(background_thread:true,dirty_decay_ms:1000,"
+                    r"muzzy_decay_ms:0\)\)", out), out
 
 
 def test_health_subcommand_exit_codes(server: ServerProcess) -> None:

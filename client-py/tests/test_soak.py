@@ -14,11 +14,13 @@ from graspd.soak import MODES, run, summarise
 
 
 def _row(rpc: str, step: int, *, ok: int = 100, errors: dict[str, int] | None = None,
-         p99: float = 2.0, rss: float = 200.0) -> dict[str, Any]:
+         p99: float = 2.0, rss: float = 200.0, rss_end: float | None = None
+         ) -> dict[str, Any]:
     errors = errors or {}
     return {"rpc": rpc, "phase": "steady", "step": step, "mix": "ik=1", "offered_rps": 100.0,
             "calls": ok + sum(errors.values()), "ok": ok, "errors": errors, "p99_ms": p99,
-            "rss_mb_end": rss}
+            "rss_mb_min": rss, "rss_mb_end": rss if rss_end is None else rss_end,
+            "rss_mb_max": max(rss, rss_end or rss)}
 
 
 def _steady(overrides: dict[int, dict[str, Any]] | None = None) -> list[dict[str, Any]]:
@@ -35,12 +37,25 @@ def test_a_quiet_steady_soak_passes() -> None:
 
 
 def test_memory_growth_after_warm_up_fails() -> None:
-    # The warm-up minute may grow; later ones may not grow more than 5 % over its end.
-    ok = summarise(_steady({1: {"rss": 200.0}, 5: {"rss": 209.0}}), "", "steady")
-    grown = summarise(_steady({1: {"rss": 200.0}, 5: {"rss": 212.0}}), "", "steady")
+    # The warm-up minute may grow; later minutes' lowest readings may not be more than 5 % over
+    # the lowest of the minute after it.
+    ok = summarise(_steady({1: {"rss": 150.0}, 2: {"rss": 200.0}, 5: {"rss": 209.0}}), "",
+                   "steady")
+    grown = summarise(_steady({1: {"rss": 150.0}, 2: {"rss": 200.0}, 4: {"rss": 212.0}}), "",
+                      "steady")
     assert ok["passed"], ok["failures"]
     assert not grown["passed"]
     assert any("resident memory grew 6.0 %" in f for f in grown["failures"])
+    assert grown["rss_floor_mb_by_minute"] == [150.0, 200.0, 200.0, 212.0, 200.0]
+
+
+def test_a_large_request_in_flight_at_a_minutes_end_is_not_growth() -> None:
+    # The end reading caught 60 MB in flight; the minute's lowest reading did not grow.
+    summary = summarise(_steady({5: {"rss": 201.0, "rss_end": 260.0}}), "", "steady")
+    assert summary["passed"], summary["failures"]
+    assert summary["rss_mb_by_minute"][-1] == 260.0
+    assert summary["rss_peak_mb_by_minute"][-1] == 260.0
+    assert summary["rss_growth"] == 0.005
 
 
 def test_p99_drift_is_first_minute_after_warm_up_to_last() -> None:

@@ -12,6 +12,7 @@
 pub mod auth;
 pub mod config;
 pub mod cpu_latency;
+pub mod heap;
 pub mod inspect;
 pub mod learned;
 pub mod limits;

@@ -9,6 +9,11 @@ use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand};
 use graspd::config::{Config, DeviceChoice, LogFormat};
 
+/// The process heap: jemalloc (feature `jemalloc`, on by default; see [`graspd::heap`]).
+#[cfg(feature = "jemalloc")]
+#[global_allocator]
+static HEAP: tikv_jemallocator::Jemalloc = tikv_jemallocator::Jemalloc;
+
 #[derive(Debug, Parser)]
 #[command(
     name = "graspd",
@@ -228,14 +233,15 @@ fn init_logging(config: &Config) -> anyhow::Result<()> {
 
 fn version_text() -> String {
     format!(
-        "graspd {} (libtorch {}, CUDA available: {})",
+        "graspd {} (libtorch {}, CUDA available: {}, heap: {})",
         env!("CARGO_PKG_VERSION"),
         graspd::learned::LIBTORCH_VERSION,
         if graspd::learned::cuda_available() {
             "yes"
         } else {
             "no"
-        }
+        },
+        graspd::heap::describe()
     )
 }
 
@@ -325,6 +331,7 @@ fn main() -> anyhow::Result<std::process::ExitCode> {
         Some(Command::Serve(args)) => {
             let config = (*args).into_config()?;
             init_logging(&config)?;
+            tracing::info!(heap = %graspd::heap::describe(), "heap");
             runtime.block_on(graspd::server::serve(
                 config,
                 graspd::server::termination_signal(),

@@ -2,7 +2,7 @@
 request): a release server's RSS (``/proc/PID/status``) after a warm-up of mixed calls, after
 ``--calls`` more of the same mix (SolveIK, PlanGrasps on a simulated D435 frame, StepPolicy, and
 clouds refused past ``max_cloud_points``), after one cloud at the point limit, and after a few
-more calls. One JSON row.
+more calls, and its peak (``VmHWM``). One JSON row.
 
 ``python -m graspd.bench_memory [--calls 10000] [--warmup 1000]`` (Linux only).
 """
@@ -27,11 +27,15 @@ LIMIT_POINTS = 1_400_000
 """The default ``max_cloud_points``."""
 
 
-def _rss_mb(pid: int) -> float:
+def _status_mb(pid: int, field: str) -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
+        if line.startswith(f"{field}:"):
             return int(line.split()[1]) / 1024
-    raise RuntimeError(f"no VmRSS for process {pid}")
+    raise RuntimeError(f"no {field} for process {pid}")
+
+
+def _rss_mb(pid: int) -> float:
+    return _status_mb(pid, "VmRSS")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -82,12 +86,13 @@ def main(argv: list[str] | None = None) -> int:
         for i in range(200):
             call(i)
         settled = _rss_mb(pid)
+        peak = _status_mb(pid, "VmHWM")
     row = {"protocol": "memory", "calls": args.calls, "warmup": args.warmup,
            "refused": refused, "rss_mb_start": round(start, 1),
            "rss_mb_after_warmup": round(warm, 1), "rss_mb_after_calls": round(after, 1),
            "growth_pct": round(100 * (after - warm) / warm, 2),
            "rss_mb_after_limit_cloud": round(after_large, 1),
-           "rss_mb_after_200_more": round(settled, 1)}
+           "rss_mb_after_200_more": round(settled, 1), "rss_mb_peak": round(peak, 1)}
     sys.stdout.write(json.dumps(row) + "\n")
     return 0
 

@@ -85,17 +85,23 @@ def summarise(rows: Sequence[dict[str, Any]], log: str, mode: str) -> dict[str, 
                 failures.append(f"{name}: refused with {wrong}, not {sorted(REFUSALS[name])}")
         if mode == "steady" and name in RPCS and kind["errors"]:
             failures.append(f"{name}: errors {kind['errors']}")
-    rss: dict[int, float] = {int(r["step"]): float(r["rss_mb_end"]) for r in steady
-                             if r.get("rss_mb_end")}
+    # A minute's memory is the lowest of graspd-load's readings every 250 ms (`rss_mb_min`):
+    # what the server keeps. A single reading can catch a 60 MB request in flight; the lowest
+    # of a minute's 240 does not. The level after warm-up is that of the first minute after it.
+    floor: dict[int, float] = {int(r["step"]): float(r.get("rss_mb_min") or r["rss_mb_end"])
+                               for r in steady if r.get("rss_mb_min") or r.get("rss_mb_end")}
+    end = {int(r["step"]): float(r["rss_mb_end"]) for r in steady if r.get("rss_mb_end")}
+    peak = {int(r["step"]): float(r["rss_mb_max"]) for r in steady if r.get("rss_mb_max")}
     rss_growth = None
-    if len(rss) >= 2:
-        reference = rss[min(rss)]
-        rss_growth = max(v for s, v in rss.items() if s != min(rss)) / reference - 1.0
+    if len(floor) >= 3:
+        after_warm_up = sorted(floor)[1]
+        reference = floor[after_warm_up]
+        rss_growth = max(v for s, v in floor.items() if s > after_warm_up) / reference - 1.0
         if rss_growth > MAX_RSS_GROWTH:
             failures.append(f"resident memory grew {100 * rss_growth:.1f} % after the warm-up "
-                            f"({reference:.1f} MB at its end)")
+                            f"(lowest reading {reference:.1f} MB in the minute after it)")
     else:
-        failures.append("no resident memory readings (the server's pid)")
+        failures.append("fewer than 3 minutes of resident memory readings (the server's pid)")
     drift: dict[str, float | None] = {}
     for name, kind in kinds.items():
         if name not in RPCS or len(steps) < 3:
@@ -113,7 +119,9 @@ def summarise(rows: Sequence[dict[str, Any]], log: str, mode: str) -> dict[str, 
         "offered_rps": steady[0]["offered_rps"] if steady else None,
         "kinds": kinds,
         "panics": panics,
-        "rss_mb_by_minute": [rss[s] for s in sorted(rss)],
+        "rss_mb_by_minute": [end[s] for s in sorted(end)],
+        "rss_floor_mb_by_minute": [floor[s] for s in sorted(floor)],
+        "rss_peak_mb_by_minute": [peak[s] for s in sorted(peak)],
         "rss_growth": None if rss_growth is None else round(rss_growth, 4),
         "p99_drift": {k: None if v is None else round(v, 4) for k, v in drift.items()},
         "passed": not failures,

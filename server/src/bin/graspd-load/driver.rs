@@ -26,6 +26,7 @@ use tonic::transport::{Channel, Endpoint};
 use crate::ledger::{Key, Ledger};
 use crate::mix::{KINDS, Mix, Rpc};
 use crate::outcome::{Outcome, UNFINISHED};
+use crate::procfs::ResidentMb;
 use crate::schedule::{Phase, Schedule};
 use crate::tally::Tally;
 use crate::workload::{Call, Workload};
@@ -69,8 +70,8 @@ pub struct PhaseReport {
     pub tallies: [Tally; KINDS],
     /// How late calls were sent after their due time, microseconds.
     pub send_lag_us: Histogram<u64>,
-    /// The server's resident memory at the phase's start and end, MiB.
-    pub rss_mb: (Option<f64>, Option<f64>),
+    /// The server's resident memory over the phase.
+    pub rss_mb: ResidentMb,
     /// The machine's one-minute load average at the phase's end.
     pub load_1m: Option<f64>,
 }
@@ -169,9 +170,7 @@ pub async fn run(
             sent: counts.map(|c| c.sent),
             tallies: Rpc::ALL.map(|rpc| ledger.tally((index, rpc))),
             send_lag_us: ledger.send_lag_us(index),
-            rss_mb: clock
-                .get(index)
-                .map_or((None, None), |r| (r.rss_start, r.rss_end)),
+            rss_mb: clock.get(index).map_or_else(ResidentMb::default, |r| r.rss),
             load_1m: clock.get(index).and_then(|r| r.load_1m),
         });
     }
@@ -345,15 +344,17 @@ async fn disconnect(
         .unwrap_or(Outcome::Disconnected)
 }
 
-/// What the phase clock read around one phase.
+/// What the phase clock read during one phase.
 struct PhaseReading {
-    rss_start: Option<f64>,
-    rss_end: Option<f64>,
+    rss: ResidentMb,
     load_1m: Option<f64>,
 }
 
-/// Marks phase changes for the progress line and reads the server's memory at each phase's
-/// start and end, and the machine's load at its end.
+/// How often the phase clock reads the server's resident memory.
+const RSS_PERIOD: Duration = Duration::from_millis(250);
+
+/// Marks phase changes for the progress line, reads the server's memory at each phase's start,
+/// every [`RSS_PERIOD`] and at its end, and the machine's load at its end.
 async fn phase_clock(shared: Arc<Shared>) -> Vec<PhaseReading> {
     let rss = || {
         shared
@@ -366,11 +367,19 @@ async fn phase_clock(shared: Arc<Shared>) -> Vec<PhaseReading> {
         let start = shared.t0 + phase.start;
         tokio::time::sleep_until(start.into()).await;
         shared.progress.phase.store(index, Ordering::Relaxed);
-        let rss_start = rss();
-        tokio::time::sleep_until((start + phase.segment.duration).into()).await;
+        let end = start + phase.segment.duration;
+        let mut readings = ResidentMb::default();
+        readings.add(rss());
+        let mut next = start + RSS_PERIOD;
+        while next < end {
+            tokio::time::sleep_until(next.into()).await;
+            readings.add(rss());
+            next += RSS_PERIOD;
+        }
+        tokio::time::sleep_until(end.into()).await;
+        readings.add(rss());
         out.push(PhaseReading {
-            rss_start,
-            rss_end: rss(),
+            rss: readings,
             load_1m: crate::procfs::load_average_1m(),
         });
     }

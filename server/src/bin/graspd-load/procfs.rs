@@ -13,6 +13,32 @@ pub fn load_average_1m() -> Option<f64> {
     text.split_whitespace().next()?.parse().ok()
 }
 
+/// A process's resident memory read over a phase: at its start, at its end, and the lowest and
+/// highest of every reading between (the lowest is the memory the process keeps; a reading can
+/// catch a large request in flight, the lowest of many does not), MiB.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ResidentMb {
+    /// The first reading.
+    pub start: Option<f64>,
+    /// The last reading.
+    pub end: Option<f64>,
+    /// The lowest reading.
+    pub min: Option<f64>,
+    /// The highest reading.
+    pub max: Option<f64>,
+}
+
+impl ResidentMb {
+    /// Adds a reading (`None`: the process could not be read; kept out of the range).
+    pub fn add(&mut self, reading: Option<f64>) {
+        let Some(mb) = reading else { return };
+        self.start = self.start.or(Some(mb));
+        self.end = Some(mb);
+        self.min = Some(self.min.map_or(mb, |m| m.min(mb)));
+        self.max = Some(self.max.map_or(mb, |m| m.max(mb)));
+    }
+}
+
 /// The `VmRSS:` line of a `/proc/PID/status` text, MiB.
 fn parse_vm_rss_mb(status: &str) -> Option<f64> {
     let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
@@ -29,6 +55,30 @@ mod tests {
         let status = "Name:\tgraspd\nVmPeak:\t  900000 kB\nVmRSS:\t  204800 kB\nThreads:\t9\n";
         assert_eq!(parse_vm_rss_mb(status), Some(200.0));
         assert_eq!(parse_vm_rss_mb("Name:\tx\n"), None);
+    }
+
+    #[test]
+    fn a_phase_keeps_its_first_last_lowest_and_highest_readings() {
+        let mut rss = ResidentMb::default();
+        for reading in [
+            None,
+            Some(210.0),
+            Some(250.0),
+            None,
+            Some(200.0),
+            Some(205.0),
+        ] {
+            rss.add(reading);
+        }
+        assert_eq!(
+            rss,
+            ResidentMb {
+                start: Some(210.0),
+                end: Some(205.0),
+                min: Some(200.0),
+                max: Some(250.0),
+            }
+        );
     }
 
     #[test]

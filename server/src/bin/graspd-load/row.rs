@@ -95,6 +95,11 @@ pub struct Row {
     pub rss_mb_start: Option<f64>,
     /// And at its end.
     pub rss_mb_end: Option<f64>,
+    /// The lowest of its readings every 250 ms over the phase (what the server keeps, not what
+    /// a request in flight holds for a moment).
+    pub rss_mb_min: Option<f64>,
+    /// The highest of them.
+    pub rss_mb_max: Option<f64>,
     /// The machine's one-minute load average at the phase's end (what else competed for it).
     pub loadavg_1m: Option<f64>,
 }
@@ -169,8 +174,10 @@ pub fn rows(reports: &[PhaseReport], facts: &RunFacts, sent_rpcs: &[Rpc]) -> Vec
                 timeout_s: facts.timeout_s,
                 send_lag_p99_ms: lag_p99,
                 send_lag_max_ms: lag_max,
-                rss_mb_start: report.rss_mb.0.map(|mb| round(mb, 1)),
-                rss_mb_end: report.rss_mb.1.map(|mb| round(mb, 1)),
+                rss_mb_start: report.rss_mb.start.map(|mb| round(mb, 1)),
+                rss_mb_end: report.rss_mb.end.map(|mb| round(mb, 1)),
+                rss_mb_min: report.rss_mb.min.map(|mb| round(mb, 1)),
+                rss_mb_max: report.rss_mb.max.map(|mb| round(mb, 1)),
                 loadavg_1m: report.load_1m,
             });
         }
