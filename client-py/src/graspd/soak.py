@@ -88,10 +88,10 @@ def summarise(rows: Sequence[dict[str, Any]], log: str, mode: str) -> dict[str, 
     # A minute's memory is the lowest of graspd-load's readings every 250 ms (`rss_mb_min`):
     # what the server keeps. A single reading can catch a 60 MB request in flight; the lowest
     # of a minute's 240 does not. The level after warm-up is that of the first minute after it.
-    floor: dict[int, float] = {int(r["step"]): float(r.get("rss_mb_min") or r["rss_mb_end"])
-                               for r in steady if r.get("rss_mb_min") or r.get("rss_mb_end")}
-    end = {int(r["step"]): float(r["rss_mb_end"]) for r in steady if r.get("rss_mb_end")}
-    peak = {int(r["step"]): float(r["rss_mb_max"]) for r in steady if r.get("rss_mb_max")}
+    def by_step(field: str) -> dict[int, float]:
+        return {int(r["step"]): float(r[field]) for r in steady if r.get(field) is not None}
+
+    floor, end, peak = by_step("rss_mb_min"), by_step("rss_mb_end"), by_step("rss_mb_max")
     rss_growth = None
     if len(floor) >= 3:
         after_warm_up = sorted(floor)[1]

@@ -83,8 +83,8 @@ impl JointLimits {
         } else if ((hi - lo) * 2.0).is_finite() {
             rng.random_range(lo..=hi)
         } else {
-            let (middle, half) = (0.5 * lo + 0.5 * hi, 0.5 * hi - 0.5 * lo);
-            (middle + half * rng.random_range(-1.0..=1.0)).clamp(lo, hi)
+            let half = 0.5 * hi - 0.5 * lo;
+            (self.mid() + half * rng.random_range(-1.0..=1.0)).clamp(lo, hi)
         }
     }
 
