@@ -32,12 +32,16 @@ def _slow_ik(server: ServerProcess, seconds: float) -> list:
                                mode="numerical", timeout_us=budget_us)
 
 
-def _in_flight(server: ServerProcess) -> float:
+def _gauge(server: ServerProcess, name: str) -> float | None:
     text = urllib.request.urlopen(server.metrics_url, timeout=5).read().decode()
     for line in text.splitlines():
-        if line.startswith("graspd_rpc_in_flight "):
+        if line.startswith(name + " "):
             return float(line.split()[1])
-    return 0.0
+    return None
+
+
+def _in_flight(server: ServerProcess) -> float:
+    return _gauge(server, "graspd_rpc_in_flight") or 0.0
 
 
 def _wait_in_flight(server: ServerProcess, n: int, timeout: float = 10.0) -> None:
@@ -61,6 +65,19 @@ def test_sigterm_lets_the_in_flight_call_finish() -> None:
         log = server.log()
         assert "SIGTERM received" in log
         assert "stopped" in log
+
+
+def test_metrics_report_the_heap() -> None:
+    with ServerProcess() as server:
+        deadline = time.monotonic() + 10
+        while (allocated := _gauge(server, "graspd_heap_allocated_bytes")) is None:
+            assert time.monotonic() < deadline, "no heap gauge in the metrics"
+            time.sleep(0.1)
+        resident = _gauge(server, "graspd_heap_resident_bytes")
+        assert resident is not None
+        # A serving process holds at least its models' and robots' megabytes, and no heap
+        # keeps fewer resident bytes than it has live.
+        assert 1e6 < allocated <= resident < 4e9, (allocated, resident)
 
 
 def test_calls_past_the_concurrency_limit_are_refused_while_health_answers() -> None:

@@ -4,7 +4,7 @@
 //! a background thread and short decay times (`.cargo/config.toml`): pages freed by a large
 //! request go back to the OS about a second later, also while the server is idle, where glibc's
 //! heap keeps much of a request's peak resident. `_RJEM_MALLOC_CONF` overrides the settings at
-//! run time.
+//! run time. [`usage`] reads what the heap holds, for the metrics.
 
 /// The heap and its build-time settings, e.g. `jemalloc (background_thread:true,…)`.
 #[must_use]
@@ -19,6 +19,37 @@ pub fn describe() -> String {
     #[cfg(not(feature = "jemalloc"))]
     {
         String::from("system malloc")
+    }
+}
+
+/// Bytes the heap holds at one reading.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Usage {
+    /// In live allocations.
+    pub allocated: u64,
+    /// In resident pages: live allocations, the heap's own metadata and freed pages not yet
+    /// returned to the OS.
+    pub resident: u64,
+}
+
+/// What the heap holds now (`None` on a heap that does not say: the system malloc).
+#[must_use]
+pub fn usage() -> Option<Usage> {
+    #[cfg(feature = "jemalloc")]
+    {
+        use tikv_jemalloc_ctl::{epoch, stats};
+        // jemalloc's statistics are a snapshot taken at the last epoch advance.
+        epoch::advance().ok()?;
+        let allocated = stats::allocated::read().ok()?;
+        let resident = stats::resident::read().ok()?;
+        Some(Usage {
+            allocated: u64::try_from(allocated).ok()?,
+            resident: u64::try_from(resident).ok()?,
+        })
+    }
+    #[cfg(not(feature = "jemalloc"))]
+    {
+        None
     }
 }
 
@@ -37,5 +68,20 @@ mod tests {
                 "{setting} missing: {described}"
             );
         }
+    }
+
+    #[test]
+    fn usage_counts_a_live_allocation() {
+        let before = super::usage().expect("jemalloc reports its usage");
+        // Zeroed, so its pages are never touched: counted as allocated, not made resident.
+        let block = vec![0_u8; 1 << 30];
+        let during = super::usage().expect("jemalloc reports its usage");
+        // Other tests allocate and free meanwhile, far less than the margin.
+        assert!(
+            during.allocated >= before.allocated + (1 << 30) - (128 << 20),
+            "{before:?} → {during:?}"
+        );
+        assert!(during.resident > 0, "{during:?}");
+        drop(block);
     }
 }

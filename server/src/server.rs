@@ -39,7 +39,15 @@ const DURATION_BUCKETS: [f64; 14] = [
     0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1.0, 5.0, 30.0,
 ];
 
-/// Installs the Prometheus recorder and serves `/metrics` on `addr`.
+/// Metric: bytes in the heap's live allocations.
+pub const HEAP_ALLOCATED_BYTES: &str = "graspd_heap_allocated_bytes";
+/// Metric: bytes of the heap's resident pages (live, metadata, freed pages not yet returned).
+pub const HEAP_RESIDENT_BYTES: &str = "graspd_heap_resident_bytes";
+/// How often the heap gauges are read.
+const HEAP_PERIOD: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// Installs the Prometheus recorder and serves `/metrics` on `addr`, with the heap's gauges
+/// read every [`HEAP_PERIOD`] where the heap reports them (see [`crate::heap::usage`]).
 pub fn install_metrics(addr: SocketAddr) -> anyhow::Result<()> {
     metrics_exporter_prometheus::PrometheusBuilder::new()
         .with_http_listener(addr)
@@ -51,6 +59,21 @@ pub fn install_metrics(addr: SocketAddr) -> anyhow::Result<()> {
         .install()
         .with_context(|| format!("cannot serve metrics on {addr}"))?;
     tracing::info!(%addr, "metrics on http://{addr}/metrics");
+    if crate::heap::usage().is_some() {
+        tokio::spawn(async {
+            let mut ticks = tokio::time::interval(HEAP_PERIOD);
+            loop {
+                ticks.tick().await;
+                if let Some(usage) = crate::heap::usage() {
+                    #[allow(clippy::cast_precision_loss)] // exact below 2^53 bytes
+                    {
+                        metrics::gauge!(HEAP_ALLOCATED_BYTES).set(usage.allocated as f64);
+                        metrics::gauge!(HEAP_RESIDENT_BYTES).set(usage.resident as f64);
+                    }
+                }
+            }
+        });
+    }
     Ok(())
 }
 

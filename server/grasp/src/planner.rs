@@ -127,6 +127,9 @@ pub enum PlanError {
     /// The gripper description is unusable.
     #[error(transparent)]
     Gripper(#[from] crate::gripper::GripperError),
+    /// The call was cancelled while candidates were drawn: nothing after the draw ran.
+    #[error("cancelled while sampling")]
+    Cancelled,
 }
 
 /// Weights of the combined analytic score (they sum to 1). Calibrated in physics (PROTOCOLS §2:
@@ -216,6 +219,10 @@ pub fn plan(
         camera_in_world,
     );
     stages.push(("sample", start.elapsed()));
+    // A cancelled draw returned what it had: scoring a partial set would be wasted work.
+    if params.sampler.cancel.is_cancelled() {
+        return Err(PlanError::Cancelled);
+    }
     let mut counts = GraspCounts {
         candidates: sampled.candidates.len() as u32,
         ..sampled.counts
@@ -581,6 +588,37 @@ mod tests {
         assert!(plan.counts.candidates >= plan.counts.kept);
         let names: Vec<_> = plan.stages.iter().map(|(n, _)| *n).collect();
         assert_eq!(names, ["sample", "quality", "nms"]);
+    }
+
+    /// Fails the test if the planner asks it for scores.
+    struct Unreachable;
+    impl Scorer for Unreachable {
+        fn score(&self, _: &[f32], rows: usize) -> Result<Vec<f32>, String> {
+            Err(format!("scored {rows} candidates of a cancelled call"))
+        }
+    }
+
+    #[test]
+    fn a_cancelled_call_is_not_scored() {
+        let scene = crate::candidate::tests::cube_scene();
+        let (cancel, flag) = graspd_geometry::Cancel::new();
+        flag.store(true, std::sync::atomic::Ordering::Relaxed);
+        let params = PlanParams {
+            ranking: Ranking::Learned,
+            sampler: SamplerParams {
+                cancel,
+                ..SamplerParams::default()
+            },
+            ..PlanParams::default()
+        };
+        let got = plan(
+            &scene,
+            &Gripper::franka_hand(),
+            &params,
+            &camera(),
+            Some(&Unreachable),
+        );
+        assert!(matches!(got, Err(PlanError::Cancelled)), "{got:?}");
     }
 
     #[test]

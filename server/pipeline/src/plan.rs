@@ -351,7 +351,11 @@ impl Pipeline {
             &params,
             &scene.camera_in_world(),
             scorer.as_ref().map(|(_, scorer)| scorer.as_ref()),
-        )?;
+        )
+        .map_err(|err| match err {
+            graspd_grasp::PlanError::Cancelled => PlanningError::Cancelled,
+            err => err.into(),
+        })?;
         stop()?;
         timings.extend(planning.stages.iter().copied());
         let Planning {

@@ -6,6 +6,19 @@ use std::sync::Arc;
 
 use super::{LearnedError, Manifest};
 
+/// The row count a forward pass of `rows` rows runs at: `rows` itself up to 4, then the next
+/// multiple of a quarter of the largest power of two not above `rows` (5, 6, 7, 8, 10, 12, 14,
+/// 16, 20, …). At most 25 % padding, and a bounded set of shapes: 28 up to 256 rows, four more
+/// per doubling.
+#[must_use]
+pub fn padded_rows(rows: usize) -> usize {
+    if rows <= 4 {
+        return rows;
+    }
+    let step = (1_usize << rows.ilog2()) / 4;
+    rows.div_ceil(step) * step
+}
+
 /// A TorchScript module on a device, evaluated on 2-D `f32` batches.
 pub struct TorchModel {
     name: String,
@@ -40,6 +53,12 @@ impl TorchModel {
 
     /// Runs the module on `rows` rows of `cols` values (row-major) and returns its output
     /// flattened row-major, with the number of values per output row.
+    ///
+    /// The pass runs at [`padded_rows`]`(rows)` rows, the last row repeated into the padding,
+    /// whose outputs are dropped: libtorch prepares and keeps kernels for each input shape it
+    /// meets (oneDNN's convolutions), so a pass at a row count it has not seen is slower, and
+    /// every new count keeps about a megabyte more. Rows must be independent of each other, as
+    /// in a model in evaluation mode without cross-row operations.
     pub fn forward(
         &self,
         field: &'static str,
@@ -61,15 +80,25 @@ impl TorchModel {
             model: self.name.clone(),
             reason: err.to_string(),
         };
+        let padded = padded_rows(rows);
         let shape = [
-            i64::try_from(rows).unwrap_or(i64::MAX),
+            i64::try_from(padded).unwrap_or(i64::MAX),
             i64::try_from(cols).unwrap_or(i64::MAX),
         ];
         super::apply_cpu_threads();
         let output = tch::no_grad(|| -> Result<tch::Tensor, tch::TchError> {
-            let batch = tch::Tensor::f_from_slice(input)?
-                .f_reshape(shape)?
-                .f_to_device(self.device)?;
+            let batch = if padded == rows {
+                tch::Tensor::f_from_slice(input)?
+            } else {
+                let last = input.get(input.len() - cols..).unwrap_or_default();
+                let mut values = Vec::with_capacity(padded * cols);
+                values.extend_from_slice(input);
+                for _ in rows..padded {
+                    values.extend_from_slice(last);
+                }
+                tch::Tensor::f_from_slice(&values)?
+            };
+            let batch = batch.f_reshape(shape)?.f_to_device(self.device)?;
             self.module.forward_ts(&[batch])
         })
         .map_err(failed)?;
@@ -79,15 +108,16 @@ impl TorchModel {
             .and_then(|t| t.f_contiguous())
             .map_err(failed)?;
         let values = output.numel();
-        let flat: Vec<f32> =
-            Vec::<f32>::try_from(output.f_flatten(0, -1).map_err(failed)?).map_err(failed)?;
-        let out_cols = values / rows;
-        if out_cols * rows != values {
+        let out_cols = values / padded;
+        if out_cols * padded != values {
             return Err(LearnedError::Inference {
                 model: self.name.clone(),
-                reason: format!("output of {values} values does not split into {rows} rows"),
+                reason: format!("output of {values} values does not split into {padded} rows"),
             });
         }
+        let mut flat: Vec<f32> =
+            Vec::<f32>::try_from(output.f_flatten(0, -1).map_err(failed)?).map_err(failed)?;
+        flat.truncate(rows * out_cols);
         Ok((flat, out_cols))
     }
 
@@ -259,6 +289,50 @@ mod tests {
         ];
         for (got, want) in output.iter().zip(expected) {
             assert!((got - want).abs() < 1e-6, "{output:?} vs {expected:?}");
+        }
+    }
+
+    #[test]
+    fn padded_rows_is_a_bounded_set_of_shapes_within_a_quarter() {
+        let mut shapes = std::collections::BTreeSet::new();
+        for rows in 1..=4096 {
+            let padded = padded_rows(rows);
+            assert!(
+                padded >= rows && padded * 4 <= rows * 5,
+                "{rows} → {padded}"
+            );
+            assert_eq!(
+                padded_rows(padded),
+                padded,
+                "{rows} → {padded} is not a fixed point"
+            );
+            shapes.insert(padded);
+            if rows == 256 {
+                assert_eq!(shapes.len(), 28);
+            }
+        }
+        assert_eq!(shapes.len(), 28 + 4 * 4);
+        assert_eq!(
+            (1..=17).map(padded_rows).collect::<Vec<_>>(),
+            [1, 2, 3, 4, 5, 6, 7, 8, 10, 10, 12, 12, 14, 14, 16, 16, 20]
+        );
+    }
+
+    /// A pass padded to its bucket answers each row as a pass of that row alone would.
+    #[test]
+    fn padding_rows_changes_no_answer() {
+        let model = TorchModel::load("affine", &testdata("affine.pt"), tch::Device::Cpu).unwrap();
+        let rows = 9; // runs at 10
+        assert_eq!(padded_rows(rows), 10);
+        let input: Vec<f32> = (0..rows * 3).map(|i| i as f32 * 0.1 - 1.0).collect();
+        let (output, cols) = model.forward("input", &input, rows, 3).unwrap();
+        assert_eq!((output.len(), cols), (rows * 2, 2));
+        for (row, got) in input.chunks(3).zip(output.chunks(2)) {
+            let (alone, _) = model.forward("input", row, 1, 3).unwrap();
+            assert!(
+                got.iter().zip(&alone).all(|(g, a)| (g - a).abs() < 1e-6),
+                "{got:?} vs {alone:?}"
+            );
         }
     }
 

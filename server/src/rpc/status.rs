@@ -52,6 +52,7 @@ impl From<PlanError> for ApiError {
         match err {
             PlanError::Gripper(err) => Self(Status::invalid_argument(err.to_string())),
             PlanError::NoScorer => Self(Status::failed_precondition(err.to_string())),
+            PlanError::Cancelled => Self(Status::cancelled(err.to_string())),
             err => internal(&err),
         }
     }
