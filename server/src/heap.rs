@@ -3,8 +3,10 @@
 //! With the `jemalloc` feature (the default) the binary's global allocator is jemalloc, built with
 //! a background thread and short decay times (`.cargo/config.toml`): pages freed by a large
 //! request go back to the OS about a second later, also while the server is idle, where glibc's
-//! heap keeps much of a request's peak resident. `_RJEM_MALLOC_CONF` overrides the settings at
-//! run time. [`usage`] reads what the heap holds, for the metrics.
+//! heap keeps much of a request's peak resident. It is built unprefixed, so it is the process's
+//! `malloc`: libtorch's tensors come from it too, and a forward pass reuses the pages of the one
+//! before instead of faulting in fresh ones from glibc each time. `MALLOC_CONF` overrides the
+//! settings at run time. [`usage`] reads what the heap holds, for the metrics.
 
 /// The heap and its build-time settings, e.g. `jemalloc (background_thread:true,…)`.
 #[must_use]
