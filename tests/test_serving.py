@@ -75,9 +75,10 @@ def test_metrics_report_the_heap() -> None:
             time.sleep(0.1)
         resident = _gauge(server, "graspd_heap_resident_bytes")
         assert resident is not None
-        # A serving process holds at least its models' and robots' megabytes, and no heap
-        # keeps fewer resident bytes than it has live.
-        assert 1e6 < allocated <= resident < 4e9, (allocated, resident)
+        # The heap is the process's malloc, so libtorch's allocations are counted: a server with
+        # its models loaded holds tens of MB (about 60; Rust's own allocations alone are about 1).
+        # No heap keeps fewer resident bytes than it has live.
+        assert 20e6 < allocated <= resident < 4e9, (allocated, resident)
 
 
 def test_calls_past_the_concurrency_limit_are_refused_while_health_answers() -> None:
