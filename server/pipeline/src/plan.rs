@@ -351,12 +351,10 @@ impl Pipeline {
             &params,
             &scene.camera_in_world(),
             scorer.as_ref().map(|(_, scorer)| scorer.as_ref()),
-        )
-        .map_err(|err| match err {
-            graspd_grasp::PlanError::Cancelled => PlanningError::Cancelled,
-            err => err.into(),
-        })?;
+        );
+        // The token first: a planner stopped by it answers as every other stage does.
         stop()?;
+        let planning = planning?;
         timings.extend(planning.stages.iter().copied());
         let Planning {
             grasps: planned,
