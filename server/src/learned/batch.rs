@@ -1,10 +1,10 @@
 //! Opportunistic batching of policy calls: the calls that arrive while a policy's forward pass
-//! runs are answered together by its next one. No call waits for a timer or a batch to fill: at a
-//! low rate each call is a batch of its own, exactly as unbatched; under load one forward pass
-//! serves every call that queued meanwhile, so the per-pass cost of libtorch is paid once for
-//! many calls. Rows must be independent of each other, as they are in a feed-forward policy in
-//! evaluation mode; each call is checked on its own before it joins a batch, so one bad call
-//! never fails the others.
+//! runs, or while its runner yields to the runtime just before it, are answered together by one
+//! pass. No call waits for a timer or a batch to fill: at a low rate each call is a batch of its
+//! own, exactly as unbatched; under load one forward pass serves every call that queued
+//! meanwhile, so the per-pass cost of libtorch is paid once for many calls. Rows must be
+//! independent of each other, as they are in a feed-forward policy in evaluation mode; each call
+//! is checked on its own before it joins a batch, so one bad call never fails the others.
 
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Instant;
@@ -14,6 +14,9 @@ use tokio::sync::oneshot;
 use super::LearnedError;
 use super::model::LoadedModel;
 use super::policy::Actions;
+
+/// Yields of a pass's lead call at most, while calls keep joining.
+const MAX_YIELDS: usize = 4;
 
 /// One queued call.
 struct Pending {
@@ -77,16 +80,10 @@ impl LoadedModel {
             !std::mem::replace(&mut state.running, true)
         };
         if lead {
-            // This call runs the next pass (its own call is in it); calls still queued after
-            // it go to a task of their own, so this call's answer is not held up by them.
-            if self.run_pass(field, max_rows) {
-                let model = Arc::clone(self);
-                tokio::spawn(async move {
-                    while model.run_pass(field, max_rows) {
-                        tokio::task::yield_now().await;
-                    }
-                });
-            }
+            // The passes run on a task of their own: a lead call that goes away (its client
+            // gone, its deadline passed) cannot strand the calls queued behind it.
+            let model = Arc::clone(self);
+            tokio::spawn(async move { model.run_queue(field, max_rows).await });
         }
         answer.await.unwrap_or_else(|_| {
             Err(LearnedError::Inference {
@@ -94,6 +91,25 @@ impl LoadedModel {
                 reason: "the batched forward pass ended without an answer".to_owned(),
             })
         })
+    }
+
+    /// Runs passes until the queue is empty. Before the first, it yields while calls keep
+    /// joining (at most [`MAX_YIELDS`] times): the calls this runtime worker has already
+    /// received, or can read from its sockets, join the pass instead of waiting for the next.
+    /// With nothing else to do, one yield returns at once.
+    async fn run_queue(self: Arc<Self>, field: &'static str, max_rows: usize) {
+        let mut queued = self.batcher.lock().queue.len();
+        for _ in 0..MAX_YIELDS {
+            tokio::task::yield_now().await;
+            let now = self.batcher.lock().queue.len();
+            if now == queued {
+                break;
+            }
+            queued = now;
+        }
+        while self.run_pass(field, max_rows) {
+            tokio::task::yield_now().await;
+        }
     }
 
     /// Runs one pass over the queue's first calls, up to `max_rows` rows (at least one call),
@@ -256,6 +272,61 @@ mod tests {
         );
         assert!(!model.batcher.lock().running);
         assert_answers(&model, &obs, calls, 1).await;
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn calls_received_while_the_runner_yields_join_its_pass() {
+        let model = affine();
+        let obs = observations(8, 1);
+        // All eight are ready before any runs: the first leads, the runner it spawns yields,
+        // and the other seven queue meanwhile.
+        let calls: Vec<_> = obs
+            .iter()
+            .cloned()
+            .map(|o| {
+                let model = Arc::clone(&model);
+                tokio::spawn(async move { model.act_batched("observations", o, 1, 256).await })
+            })
+            .collect();
+        let mut answers = Vec::new();
+        for call in calls {
+            answers.push(call.await.unwrap().unwrap());
+        }
+        // Every call reports the time of the pass that served it: one pass, one time.
+        let first = answers[0].inference;
+        assert!(
+            answers.iter().all(|a| a.inference == first),
+            "{:?}",
+            answers.iter().map(|a| a.inference).collect::<Vec<_>>()
+        );
+        for (o, got) in obs.iter().zip(&answers) {
+            assert_same(got, &model.act("observations", o, 1).unwrap());
+        }
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_lead_call_that_goes_away_strands_no_one() {
+        let model = affine();
+        let obs = observations(2, 1);
+        // The first call leads, is polled until it waits for its answer, and is dropped (its
+        // client gone) before its pass has run.
+        let mut lead = Box::pin(model.act_batched("observations", obs[0].clone(), 1, 256));
+        let waiting = std::future::poll_fn(|cx| {
+            std::task::Poll::Ready(std::future::Future::poll(lead.as_mut(), cx).is_pending())
+        })
+        .await;
+        assert!(waiting, "the lead waits for its pass");
+        assert!(model.batcher.lock().running);
+        drop(lead);
+        let next = tokio::time::timeout(
+            std::time::Duration::from_secs(10),
+            model.act_batched("observations", obs[1].clone(), 1, 256),
+        )
+        .await
+        .expect("the call behind a gone lead is answered")
+        .unwrap();
+        assert_same(&next, &model.act("observations", &obs[1], 1).unwrap());
+        assert!(!model.batcher.lock().running);
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
