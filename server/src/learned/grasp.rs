@@ -1,6 +1,7 @@
 //! Scoring grasp candidates with a loaded grasp-quality model: the planner's
-//! [`Scorer`](graspd_grasp::Scorer) over one batched forward pass of the candidates' features,
-//! with every score checked to be a probability before it ranks anything.
+//! [`Scorer`](graspd_grasp::Scorer) over batched forward passes of the candidates' features (a
+//! large batch in two halves on two cores), with every score checked to be a probability
+//! before it ranks anything.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -15,14 +16,55 @@ use super::{ModelKind, ModelRegistry};
 #[derive(Debug, Clone)]
 pub struct GraspModel(pub Arc<LoadedModel>);
 
+/// Candidates from which a CPU scoring pass is split in two (see [`GraspModel::score`]).
+pub const SPLIT_ROWS: usize = 128;
+
+impl GraspModel {
+    /// One forward pass of the model over `rows` candidates.
+    fn pass(&self, features: &[f32], rows: usize) -> Result<(Vec<f32>, usize), String> {
+        self.0
+            .model
+            .forward("features", features, rows, FEATURE_LEN)
+            .map_err(|err| err.to_string())
+    }
+
+    /// [`Self::pass`], split into two passes of half the candidates at once from
+    /// [`SPLIT_ROWS`] up on a CPU model: one on the calling thread, one on the rayon pool the
+    /// planner's other stages use (when it has two threads or more). libtorch then computes on
+    /// two cores without a thread team of its own, whose start and spin cost more than they
+    /// gain at these sizes.
+    fn passes(&self, features: &[f32], rows: usize) -> Result<(Vec<f32>, usize), String> {
+        if rows < SPLIT_ROWS
+            || self.0.model.device() != tch::Device::Cpu
+            || rayon::current_num_threads() < 2
+            || features.len() != rows * FEATURE_LEN
+        {
+            return self.pass(features, rows);
+        }
+        let half = rows.div_ceil(2);
+        let (first, second) = features.split_at(half * FEATURE_LEN);
+        let mut other = None;
+        let mine = rayon::in_place_scope(|scope| {
+            scope.spawn(|_| other = Some(self.pass(second, rows - half)));
+            self.pass(first, half)
+        });
+        let (mut scores, cols) = mine?;
+        let (rest, rest_cols) = other
+            .unwrap_or_else(|| Err("the second half of a split pass did not run".to_owned()))?;
+        if rest_cols != cols {
+            return Err(format!(
+                "the halves of a split pass gave {cols} and {rest_cols} values a candidate"
+            ));
+        }
+        scores.extend_from_slice(&rest);
+        Ok((scores, cols))
+    }
+}
+
 impl Scorer for GraspModel {
     fn score(&self, features: &[f32], rows: usize) -> Result<Vec<f32>, String> {
         let name = &self.0.manifest.name;
-        let (scores, cols) = self
-            .0
-            .model
-            .forward("features", features, rows, FEATURE_LEN)
-            .map_err(|err| err.to_string())?;
+        let (scores, cols) = self.passes(features, rows)?;
         if cols != 1 {
             return Err(format!(
                 "model `{name}` returned {cols} values per candidate, expected 1"
@@ -114,6 +156,31 @@ mod tests {
         }
         let err = scorer.score(&features[1..], 3).unwrap_err();
         assert!(err.starts_with("features: expected 7824 values"), "{err}");
+    }
+
+    #[test]
+    fn a_split_pass_scores_every_candidate_as_alone() {
+        let registry = ModelRegistry::load_dir(&dir(), tch::Device::Cpu);
+        let (_, scorer) = registry.scorers(None).pick(None).unwrap().unwrap();
+        let rows = SPLIT_ROWS + 37; // halves of 83 and 82 candidates
+        let mut features = vec![0.0_f32; rows * FEATURE_LEN];
+        for row in 0..rows {
+            features[row * FEATURE_LEN + graspd_grasp::features::GRID_LEN] = row as f32 / 200.0;
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let scores = pool.install(|| scorer.score(&features, rows)).unwrap();
+        assert_eq!(scores.len(), rows);
+        for (row, score) in scores.iter().enumerate() {
+            let width = row as f32 / 200.0;
+            let want = 1.0 / (1.0 + (-4.0 * (0.5 - width)).exp());
+            assert!(
+                (score - want).abs() < 1e-6,
+                "candidate {row}: {score} vs {want}"
+            );
+        }
     }
 
     #[test]
