@@ -15,7 +15,7 @@ use super::LearnedError;
 use super::model::LoadedModel;
 use super::policy::Actions;
 
-/// Yields of a pass's lead call at most, while calls keep joining.
+/// Yields of the runner before its first pass at most, while calls keep joining.
 const MAX_YIELDS: usize = 4;
 
 /// One queued call.
@@ -52,7 +52,8 @@ impl Batcher {
 
 impl LoadedModel {
     /// [`LoadedModel::act`], batched with the calls of other clients that arrive while a forward
-    /// pass of this model runs, at most `max_rows` rows a pass (0 or 1: every call on its own).
+    /// pass of this model runs or its runner yields before one (see [`Self::run_queue`]), at
+    /// most `max_rows` rows a pass (0 or 1: every call on its own).
     /// Answers equal [`LoadedModel::act`]'s (to floating-point rounding of the batched pass);
     /// [`Actions::inference`] is the time of the pass that served the call.
     ///

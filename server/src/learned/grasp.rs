@@ -16,8 +16,8 @@ use super::{ModelKind, ModelRegistry};
 #[derive(Debug, Clone)]
 pub struct GraspModel(pub Arc<LoadedModel>);
 
-/// Candidates from which a CPU scoring pass is split in two (see [`GraspModel::score`]).
-pub const SPLIT_ROWS: usize = 128;
+/// Candidates from which a CPU scoring pass is split in two halves run at once.
+const SPLIT_ROWS: usize = 128;
 
 impl GraspModel {
     /// One forward pass of the model over `rows` candidates.
