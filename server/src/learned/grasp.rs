@@ -34,6 +34,7 @@ impl GraspModel {
     /// two cores without a thread team of its own, whose start and spin cost more than they
     /// gain at these sizes.
     fn passes(&self, features: &[f32], rows: usize) -> Result<(Vec<f32>, usize), String> {
+        // A wrong length goes to the unsplit pass, which names it (and `split_at` needs it).
         if rows < SPLIT_ROWS
             || self.0.model.device() != tch::Device::Cpu
             || rayon::current_num_threads() < 2
@@ -48,14 +49,11 @@ impl GraspModel {
             scope.spawn(|_| other = Some(self.pass(second, rows - half)));
             self.pass(first, half)
         });
+        // The scope returns once the spawned half has run (or re-raises its panic).
         let (mut scores, cols) = mine?;
-        let (rest, rest_cols) = other
+        let (rest, _) = other
             .unwrap_or_else(|| Err("the second half of a split pass did not run".to_owned()))?;
-        if rest_cols != cols {
-            return Err(format!(
-                "the halves of a split pass gave {cols} and {rest_cols} values a candidate"
-            ));
-        }
+        // A half of another width gives a score count the planner refuses.
         scores.extend_from_slice(&rest);
         Ok((scores, cols))
     }

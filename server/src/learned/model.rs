@@ -11,7 +11,7 @@ use super::{LearnedError, Manifest};
 /// 16, 20, …). At most 25 % padding, and a bounded set of shapes: 28 up to 256 rows, four more
 /// per doubling.
 #[must_use]
-pub fn padded_rows(rows: usize) -> usize {
+fn padded_rows(rows: usize) -> usize {
     if rows <= 4 {
         return rows;
     }
