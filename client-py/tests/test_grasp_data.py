@@ -14,7 +14,7 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from graspd.sim.objects import Primitive, hard_set, named_set, random_urdfs
+from graspd.sim.objects import Primitive, cups, hard_set, named_set, random_urdfs
 from graspd.sim.trial import Failure
 from graspd.train.grasp_data import (
     TRAIN_SEED_MIN,
@@ -74,6 +74,28 @@ def test_rule_refuses_a_forged_training_name() -> None:
     elsewhere = dataclasses.replace(random_urdfs([3])[0], urdf=random_urdfs([803])[0].urdf)
     with pytest.raises(NotTrainingError, match="not the stock"):
         check_training_spec(elsewhere)
+
+
+def test_cups_join_the_pool_under_the_same_rule() -> None:
+    pool = training_specs(TRAIN_SEED_MIN, hard_count=2, cup_count=3)
+    assert [s.name for s in pool[-3:]] == [
+        f"cups@{TRAIN_SEED_MIN}/" + s.name.removeprefix("cups/")
+        for s in cups(seed=TRAIN_SEED_MIN, count=3)]
+    assert len(training_specs(TRAIN_SEED_MIN, hard_count=2)) == len(pool) - 3
+    for spec in cups(seed=7, count=2):  # not renamed: no training seed
+        with pytest.raises(NotTrainingError, match="without a training seed"):
+            check_training_spec(spec)
+    real = pool[-1]
+    assert real.primitive is not None
+    other = dataclasses.replace(real.primitive, handle=not real.primitive.handle)
+    forged = dataclasses.replace(real, primitive=other)
+    with pytest.raises(NotTrainingError, match="not what cups"):
+        check_training_spec(forged)
+    early = dataclasses.replace(real, name=real.name.replace(str(TRAIN_SEED_MIN), "7"))
+    with pytest.raises(NotTrainingError, match="below"):
+        check_training_spec(early)
+    with pytest.raises(ValueError, match="cup_count"):
+        GraspDataConfig(cup_count=-1)
 
 
 def test_evaluation_seeds_are_refused() -> None:

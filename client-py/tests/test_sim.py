@@ -30,11 +30,13 @@ from graspd.sim.hand import (  # noqa: E402
     world_from_hand_of_tcp,
 )
 from graspd.sim.objects import (  # noqa: E402
+    HARD_KINDS,
     ObjectSet,
     ObjectSpec,
     Placement,
     Primitive,
     PrimitiveKind,
+    cups,
     data_path,
     hard_set,
     named_set,
@@ -101,7 +103,8 @@ def test_index_ranges_and_sets() -> None:
     assert hard_set(seed=4, count=20) == hard_set(seed=4, count=20)
     assert hard_set(seed=4, count=20) != hard_set(seed=5, count=20)
     kinds = {s.primitive.kind for s in hard_set(seed=0, count=10) if s.primitive}
-    assert kinds == set(PrimitiveKind)
+    assert kinds == set(HARD_KINDS)  # the hard set is the protocol's: no cups in it
+    assert hard_set(seed=0, count=5)[4].primitive.kind is PrimitiveKind.RING
     assert len(object_specs("0-9+hard+named", hard_count=5)) == 10 + 5 + 6
 
 
@@ -280,6 +283,36 @@ def test_packed_scenes_stand_objects_upright_and_apart() -> None:
             yaws.append(np.arctan2(rotation[1, 0], rotation[0, 0]))
             assert np.all(_footprint(scene, body_id) <= 0.1 + 0.06)
         assert np.ptp(yaws) > 0.5  # random turns about the vertical
+
+
+def test_cups_are_open_containers_resting_on_the_table() -> None:
+    made = cups(seed=3, count=12)
+    assert made == cups(seed=3, count=12) and made != cups(seed=4, count=12)
+    assert {s.primitive.handle for s in made if s.primitive} == {True, False}
+    standing = 0
+    for spec in made[:4]:
+        with Scene(seed=2) as scene:
+            obj = scene.add_object(spec, placement=Placement.UPRIGHT)
+            scene.settle(max_time_s=2.0)
+            assert scene.lowest_point_z(obj.body_id) == pytest.approx(TABLE_TOP_Z, abs=2.5e-3)
+            assert obj.mass >= 0.05
+            assert spec.primitive is not None
+            radius, height, wall = spec.primitive.size
+            world = scene.world_from_object(obj.body_id)
+            centre = world[:3, 3]
+            cid = scene.client_id
+            if world[2, 2] > 0.99:  # standing: a ray down the middle meets the bottom...
+                standing += 1
+                hit = p.rayTest([*centre[:2], 0.5], [*centre[:2], -0.1], physicsClientId=cid)[0]
+                assert hit[0] == obj.body_id
+                assert hit[3][2] == pytest.approx(TABLE_TOP_Z + wall, abs=2e-3)
+                # ...and one down through the wall meets its rim at the cup's height.
+                side = -world[:3, 0] * (radius - wall / 2)  # a wall box's middle
+                rim = centre + side
+                hit = p.rayTest([*rim[:2], 0.5], [*rim[:2], -0.1], physicsClientId=cid)[0]
+                assert hit[0] == obj.body_id
+                assert hit[3][2] == pytest.approx(TABLE_TOP_Z + height, abs=2e-3)
+    assert standing >= 2
 
 
 def test_every_named_and_hard_object_rests_on_the_table() -> None:

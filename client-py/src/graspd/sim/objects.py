@@ -10,6 +10,9 @@ Three sets (PROTOCOLS §2):
   near the Franka Hand's 8 cm opening;
 - the *named set*: ``pybullet_data``'s duck, teddy, mug, soccer ball (scaled to 7 cm), lego brick
   and jenga block.
+
+Beside the protocol's sets, :func:`cups` generates open thin-walled containers (cups, and mugs
+with a handle) from a seed: shapes for training, which the protocol's hard set has none of.
 """
 
 from __future__ import annotations
@@ -23,11 +26,13 @@ from pathlib import Path
 import numpy as np
 
 __all__ = [
+    "HARD_KINDS",
     "ObjectSet",
     "ObjectSpec",
     "Placement",
     "Primitive",
     "PrimitiveKind",
+    "cups",
     "data_path",
     "hard_set",
     "named_set",
@@ -50,16 +55,23 @@ class ObjectSet(enum.StrEnum):
     RANDOM_URDFS = "random_urdfs"
     HARD = "hard"
     NAMED = "named"
+    CUPS = "cups"
 
 
 class PrimitiveKind(enum.StrEnum):
-    """Shapes of the hard set."""
+    """Generated shapes: the hard set's (:data:`HARD_KINDS`) and :func:`cups`'."""
 
     BOX = "box"
     CYLINDER = "cylinder"
     SPHERE = "sphere"
     PLATE = "plate"
     RING = "ring"
+    CUP = "cup"
+
+
+HARD_KINDS = (PrimitiveKind.BOX, PrimitiveKind.CYLINDER, PrimitiveKind.SPHERE,
+              PrimitiveKind.PLATE, PrimitiveKind.RING)
+"""The hard set's kinds, in the order :func:`hard_set` takes them in turn."""
 
 
 class Placement(enum.StrEnum):
@@ -79,11 +91,14 @@ class Primitive:
 
     ``size`` is the box's full extents (x, y, z) for boxes and plates; (radius, length, 0) for
     cylinders (axis along z); (radius, 0, 0) for spheres; (ring radius to the tube's centre line,
-    tube radius, 0) for rings (in the x-y plane).
+    tube radius, 0) for rings (in the x-y plane); (outer radius, height, wall thickness) for cups
+    (axis along z, open at the top, the bottom as thick as the wall). ``handle``: a cup's handle,
+    a half ring on its +x side.
     """
 
     kind: PrimitiveKind
     size: tuple[float, float, float]
+    handle: bool = False
 
 
 @dataclass(frozen=True)
@@ -157,7 +172,7 @@ def named_set() -> list[ObjectSpec]:
 
 
 def _hard_object(rng: np.random.Generator, index: int) -> ObjectSpec:
-    kind = list(PrimitiveKind)[index % len(PrimitiveKind)]
+    kind = HARD_KINDS[index % len(HARD_KINDS)]
     upright = Placement.UPRIGHT
     name = f"hard/{index:03d}-{kind.value}"
     if kind is PrimitiveKind.BOX:
@@ -192,14 +207,37 @@ def hard_set(*, seed: int = 0, count: int = 100) -> list[ObjectSpec]:
     return [_hard_object(rng, i) for i in range(count)]
 
 
+def _cup(rng: np.random.Generator, index: int) -> ObjectSpec:
+    radius = float(rng.uniform(0.025, 0.05))
+    height = float(rng.uniform(0.05, 0.12))
+    wall = float(rng.uniform(0.003, 0.008))
+    handle = bool(rng.integers(2))
+    lying = rng.random() < 0.25
+    name = f"cups/{index:03d}-{'mug' if handle else 'cup'}" + ("-lying" if lying else "")
+    rpy = (np.pi / 2, 0.0, 0.0) if lying else (0.0, 0.0, 0.0)
+    return ObjectSpec(name, ObjectSet.CUPS, primitive=Primitive(PrimitiveKind.CUP,
+                                                                (radius, height, wall), handle),
+                      placement=Placement.UPRIGHT, rest_rpy=rpy)
+
+
+def cups(*, seed: int = 0, count: int = 100) -> list[ObjectSpec]:
+    """``count`` open containers: outer radius 2.5–5 cm, 5–12 cm tall, walls 3–8 mm, half of
+    them mugs with a handle, a quarter lying on their side, the others upright."""
+    rng = np.random.default_rng(seed)
+    return [_cup(rng, i) for i in range(count)]
+
+
 def object_specs(objects: str, *, seed: int = 0, hard_count: int = 100) -> list[ObjectSpec]:
     """Specs named on a command line: an index range of ``random_urdfs`` (``"700-999"``),
-    ``"hard"``, ``"named"``, or several joined by ``+`` (``"700-999+hard"``)."""
+    ``"hard"``, ``"named"``, ``"cups"`` (``hard_count`` of them), or several joined by ``+``
+    (``"700-999+hard"``)."""
     specs: list[ObjectSpec] = []
     for part in objects.split("+"):
         part = part.strip()
         if part == ObjectSet.HARD:
             specs.extend(hard_set(seed=seed, count=hard_count))
+        elif part == ObjectSet.CUPS:
+            specs.extend(cups(seed=seed, count=hard_count))
         elif part == ObjectSet.NAMED:
             specs.extend(named_set())
         else:

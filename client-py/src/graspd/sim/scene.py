@@ -49,6 +49,10 @@ TABLE_TOP_Z = 0.0
 """Height of the table's top face in the world frame (m)."""
 
 _RING_SEGMENTS = 12
+# PyBullet builds a compound of at most 16 shapes (MAX_COMPOUND_COLLISION_SHAPES; more crash
+# it): a cup is 10 wall boxes, its bottom and 4 handle capsules.
+_CUP_SEGMENTS = 10
+_HANDLE_SEGMENTS = 4
 
 
 @dataclass(frozen=True)
@@ -439,6 +443,8 @@ def _build_primitive(client_id: int, prim: Primitive,
         visual = p.createVisualShape(p.GEOM_SPHERE, radius=a, rgbaColor=colour,
                                      physicsClientId=cid)
         points = fibonacci_sphere(400, a)
+    elif prim.kind is PrimitiveKind.CUP:
+        collision, visual, points = _cup_shapes(cid, prim, colour)
     else:  # ring: capsules along the chords of a circle of radius a, tube radius b
         k = _RING_SEGMENTS
         angles = 2.0 * np.pi * np.arange(k) / k
@@ -463,6 +469,56 @@ def _build_primitive(client_id: int, prim: Primitive,
                                 baseVisualShapeIndex=visual, basePosition=[0.0, 0.0, 1.0],
                                 physicsClientId=cid)
     return body_id, np.asarray(points, dtype=np.float64)
+
+
+def _cup_shapes(cid: int, prim: Primitive, colour: Sequence[float]) -> tuple[int, int, FloatArray]:
+    """A cup's compound shape: wall boxes on a circle, a bottom disc, and the handle's capsules
+    along a half circle in the x-z plane; and points of its outer surface (for hull and mass)."""
+    radius, height, wall = prim.size
+    k = _CUP_SEGMENTS
+    angles = 2.0 * np.pi * np.arange(k) / k
+    middle = radius - wall / 2
+    # Each wall box spans its chord of the outer circle, so neighbours close the wall.
+    half_wall = [wall / 2, radius * np.tan(np.pi / k), height / 2]
+    kinds = [p.GEOM_BOX] * k + [p.GEOM_CYLINDER]
+    half_extents = [half_wall] * k + [[0.0, 0.0, 0.0]]
+    radii = [0.0] * k + [radius - wall / 2]
+    lengths = [0.0] * k + [wall]
+    positions = [[middle * np.cos(t), middle * np.sin(t), 0.0] for t in angles]
+    positions.append([0.0, 0.0, -height / 2 + wall / 2])
+    orientations = [p.getQuaternionFromEuler([0.0, 0.0, t]) for t in angles] + [[0, 0, 0, 1]]
+    handle_points = np.zeros((0, 3))
+    if prim.handle:
+        # A half ring through the wall's +x side: radius a third of the height, tube 4-5 mm.
+        loop = height / 3
+        tube = min(0.005, 0.6 * wall + 0.002)
+        centre_x = radius
+        m = _HANDLE_SEGMENTS
+        chord = 2.0 * loop * np.sin(np.pi / (2 * m))
+        for j in range(m):
+            phi = -np.pi / 2 + np.pi * (j + 0.5) / m
+            kinds.append(p.GEOM_CAPSULE)
+            half_extents.append([0.0, 0.0, 0.0])
+            radii.append(tube)
+            lengths.append(chord)
+            positions.append([centre_x + loop * np.cos(phi) * np.cos(np.pi / (2 * m)), 0.0,
+                              loop * np.sin(phi) * np.cos(np.pi / (2 * m))])
+            # The capsule's axis (z) along the tangent of the half circle at phi.
+            orientations.append(p.getQuaternionFromEuler([0.0, -phi, 0.0]))
+        t = np.linspace(-np.pi / 2, np.pi / 2, 24)
+        handle_points = np.stack([centre_x + (loop + tube) * np.cos(t), np.zeros_like(t),
+                                  (loop + tube) * np.sin(t)], axis=-1)
+    count = len(kinds)
+    collision = p.createCollisionShapeArray(
+        kinds, radii=radii, halfExtents=half_extents, lengths=lengths,
+        collisionFramePositions=positions, collisionFrameOrientations=orientations,
+        physicsClientId=cid)
+    visual = p.createVisualShapeArray(
+        kinds, radii=radii, halfExtents=half_extents, lengths=lengths,
+        visualFramePositions=positions, visualFrameOrientations=orientations,
+        rgbaColors=[list(colour)] * count, physicsClientId=cid)
+    points = np.vstack([cylinder_points(radius, height), handle_points])
+    return collision, visual, np.asarray(points, dtype=np.float64)
 
 
 def _extent(points: FloatArray, rotation: FloatArray) -> tuple[FloatArray, FloatArray]:

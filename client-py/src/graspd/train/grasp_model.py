@@ -163,6 +163,9 @@ def load_label_set(folders: Sequence[Path]) -> LabelSet:
             info["seed"] = m["config"]["seed"]
             info["hard_set"] = f"hard_set(seed={m['config']['seed']}, " \
                                f"count={m['config']['hard_count']})"
+            if m["config"].get("cup_count"):
+                info["cups"] = f"cups(seed={m['config']['seed']}, " \
+                               f"count={m['config']['cup_count']})"
             info["config"] = m["config"]
             info["manifest_labels"] = m.get("labels")
         infos.append(info)
