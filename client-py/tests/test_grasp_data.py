@@ -14,6 +14,7 @@ import pytest
 
 pytest.importorskip("pybullet")
 
+from graspd.errors import GraspdError
 from graspd.sim.objects import Primitive, cups, hard_set, named_set, random_urdfs
 from graspd.sim.trial import Failure
 from graspd.train.grasp_data import (
@@ -176,6 +177,32 @@ def test_second_run_writes_nothing_and_other_configs_are_refused(tmp_path: Path)
 
 
 # -- a tiny real run ----------------------------------------------------------------------------
+
+
+class _Refusing:
+    """A client whose every PlanGrasps fails with ``code``."""
+
+    def __init__(self, code: Any) -> None:
+        self.code = code
+        self.calls = 0
+
+    def plan_grasps(self, **_: Any) -> Any:
+        self.calls += 1
+        raise GraspdError("PlanGrasps", self.code, "refused")
+
+
+def test_a_failed_plan_call_fails_the_scene_unless_the_frame_is_unusable(
+        tmp_path: Path) -> None:
+    import grpc
+
+    config = GraspDataConfig(styles=("single",), top_k=1, random_k=1)
+    unusable = _Refusing(grpc.StatusCode.INVALID_ARGUMENT)
+    shard = generate_scene(unusable, config, 0)
+    assert unusable.calls == 2 and shard.candidates == []
+    for code in (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.RESOURCE_EXHAUSTED,
+                 grpc.StatusCode.DEADLINE_EXCEEDED):
+        with pytest.raises(GraspdError, match=code.name):
+            generate_scene(_Refusing(code), config, 0)
 
 
 @pytest.fixture(scope="module")

@@ -54,6 +54,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import grpc
 import numpy as np
 import numpy.typing as npt
 
@@ -437,7 +438,7 @@ def generate_scene(client: Any, config: GraspDataConfig, index: int,
     from graspd.sim.trial import TrialOptions, run_grasp_trial
 
     pool = training_specs(config.seed, hard_count=config.hard_count,
-                            cup_count=config.cup_count) if specs is None else [
+                          cup_count=config.cup_count) if specs is None else [
         check_training_spec(s) for s in specs]
     style, count, scene_seed = scene_plan(config, index)
     timings: dict[str, float] = {}
@@ -475,8 +476,13 @@ def generate_scene(client: Any, config: GraspDataConfig, index: int,
                     world_from_camera=world_from_camera, workspace=WORKSPACE, ranking=ranking,
                     max_grasps=top, seed=plan_seed(config, index),
                     num_samples=config.num_samples)
-            except GraspdError:
-                    continue  # no grasps from this call: nothing to label
+            except GraspdError as error:
+                # A frame the server cannot plan on (perception names the problem) has nothing
+                # to label. Anything else (server gone, busy past the retries, a deadline) fails
+                # the scene, which is then not written and a resumed run makes it again.
+                if error.code != grpc.StatusCode.INVALID_ARGUMENT:
+                    raise
+                continue
             planned.extend((ranking, i, g) for i, g in enumerate(plan.grasps))
         timings["plan"] = time.perf_counter() - t
         if max_candidates is not None:
@@ -570,7 +576,7 @@ def _worker(address: str | None, config_json: dict[str, Any], out: str,
     server (``address``) or of a server of its own (``address`` None)."""
     config = GraspDataConfig.from_json(config_json)
     specs = training_specs(config.seed, hard_count=config.hard_count,
-                            cup_count=config.cup_count)
+                           cup_count=config.cup_count)
     try:
         with server_client(address) as client:
             while (index := tasks.get()) is not None:
@@ -620,7 +626,7 @@ def generate(config: GraspDataConfig, out: Path, scenes: int, *, workers: int = 
 
     if todo and workers <= 1:
         specs = training_specs(config.seed, hard_count=config.hard_count,
-                            cup_count=config.cup_count)
+                               cup_count=config.cup_count)
         with server_client(address) as client:
             for index in todo:
                 record(_one(client, config, out, index, specs))
