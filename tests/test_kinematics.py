@@ -119,7 +119,9 @@ def test_fk_agrees_with_pybullet(client: Client, registered: dict) -> None:
 def test_ik_round_trip(client: Client, registered: dict, robot: str) -> None:
     configs = _random_configs(client, robot, 50, seed=3)
     targets = client.forward_kinematics(robot, configs)
-    results = client.solve_ik(robot, targets)
+    # A budget that a loaded machine cannot eat (the default is 5 ms of wall clock a target):
+    # this checks what the solver finds, its speed is PROTOCOLS §1's.
+    results = client.solve_ik(robot, targets, timeout_us=100_000)
     solved = [r for r in results if r.solved]
     assert len(solved) >= 49, [r.message for r in results if not r.solved][:3]
     for result, target in zip(results, targets, strict=True):
