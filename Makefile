@@ -206,21 +206,27 @@ bench-policy: release
 # scenes x up to 16 candidates, about 15 min for 200 on 2 workers; resumable (written scenes are
 # skipped). The shipped models/grasp_quality was trained on SCENES=1588 (23 091 labels, about
 # 3.3 labels/s on 2 workers).
+# CUP_SCENES > 0 adds a second folder, runs/grasp_data_cups: scenes of seed 2 000 000 whose pool
+# also holds 400 generated cups and mugs (graspd.sim.objects.cups).
 SCENES ?= 200
+CUP_SCENES ?= 0
+CUP_DATA = $(if $(filter-out 0,$(CUP_SCENES)),runs/grasp_data_cups)
 grasp-data: release
 	GRASPD_BIN=$(CURDIR)/target/release/graspd $(PY) -m graspd.train grasp-data \
 	  --out runs/grasp_data --scenes $(SCENES) --workers 2
+	$(if $(CUP_DATA),GRASPD_BIN=$(CURDIR)/target/release/graspd $(PY) -m graspd.train grasp-data \
+	  --out $(CUP_DATA) --scenes $(CUP_SCENES) --workers 2 --seed 2000000 --cups 400)
 
 # A grasp-quality model: the labels above, the server's features of every labelled candidate
 # (graspd.train.features, resumable), then training split by object and the export
 # (graspd.train.grasp_model): models/grasp_quality.pt, .toml and .summary.json; TensorBoard logs
 # in runs/grasp_model/tb.
-train-grasp-model: release
-	GRASPD_BIN=$(CURDIR)/target/release/graspd $(PY) -m graspd.train grasp-data \
-	  --out runs/grasp_data --scenes $(SCENES) --workers 2
-	GRASPD_BIN=$(CURDIR)/target/release/graspd $(PY) -m graspd.train features \
-	  --data runs/grasp_data --workers 2
-	$(PY) -m graspd.train grasp-model --data runs/grasp_data --out models \
+train-grasp-model: grasp-data
+	for data in runs/grasp_data $(CUP_DATA); do \
+	  GRASPD_BIN=$(CURDIR)/target/release/graspd $(PY) -m graspd.train features \
+	    --data $$data --workers 2 || exit 1; \
+	done
+	$(PY) -m graspd.train grasp-model --data runs/grasp_data $(CUP_DATA) --out models \
 	  --name grasp_quality --tensorboard runs/grasp_model/tb
 
 # The compose deployment (deploy/compose.yaml, deploy/README.md). Without a Docker engine,

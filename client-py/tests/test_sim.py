@@ -106,6 +106,7 @@ def test_index_ranges_and_sets() -> None:
     assert kinds == set(HARD_KINDS)  # the hard set is the protocol's: no cups in it
     assert hard_set(seed=0, count=5)[4].primitive.kind is PrimitiveKind.RING
     assert len(object_specs("0-9+hard+named", hard_count=5)) == 10 + 5 + 6
+    assert object_specs("cups", seed=3, hard_count=4) == cups(seed=3, count=4)
 
 
 def test_hull_mass_properties_of_a_box() -> None:

@@ -38,8 +38,9 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     g = sub.add_parser("grasps", help="grasp success in physics (PROTOCOLS §2)")
     g.add_argument("--objects", default="700-999+hard",
-                   help="object set: an index range of random_urdfs, 'hard', 'named', or a "
-                        "'+'-joined mix (default 700-999+hard)")
+                   help="object set: an index range of random_urdfs, 'hard', 'named', 'cups' "
+                        "(generated cups and mugs, not a protocol set), or a '+'-joined mix "
+                        "(default 700-999+hard)")
     g.add_argument("--trials", type=int, default=300,
                    help="attempts per ranking, at least (default 300)")
     g.add_argument("--ranking", choices=[*RANKINGS, "all"], default="all")
