@@ -90,12 +90,19 @@ impl Grid {
         let origin = [cell(bounds.min.x), cell(bounds.min.y), cell(bounds.min.z)];
         let top = [cell(bounds.max.x), cell(bounds.max.y), cell(bounds.max.z)];
         for (axis, ((lo, hi), name)) in origin.iter().zip(&top).zip(['x', 'y', 'z']).enumerate() {
-            if hi - lo >= AXIS_VOXELS - 1.0 {
-                let extent = bounds.extents();
+            // Bounds at infinity (points a pose moved past f32's range) are refused too: their
+            // span is inf, or inf − inf = NaN.
+            let span = hi - lo;
+            if span.is_nan() || span >= AXIS_VOXELS - 1.0 {
+                let extent = bounds.extents().get(axis).copied().unwrap_or(f32::NAN);
                 return Err(PerceptionError::CloudTooLarge {
                     field,
                     axis: name,
-                    extent_m: f64::from(extent.get(axis).copied().unwrap_or(f32::INFINITY)),
+                    extent_m: if extent.is_nan() {
+                        f64::INFINITY
+                    } else {
+                        f64::from(extent)
+                    },
                     voxel_size: f64::from(voxel_size),
                 });
             }
@@ -324,6 +331,24 @@ mod tests {
             voxel_downsample(&p, 0.0, "points").unwrap_err().field(),
             "perception.voxel_size"
         );
+        // Every point at infinity along x (a camera pose past f32's range moves a cloud there):
+        // refused, not a grid of no cells (found by fuzzing).
+        let far = [
+            Point3::new(f32::INFINITY, 0.0, 0.0),
+            Point3::new(f32::INFINITY, 1.0, 0.0),
+        ];
+        for points in [
+            &far[..],
+            &far[..1],
+            &[Point3::new(0.0, f32::NEG_INFINITY, 1.0)][..],
+        ] {
+            match voxel_downsample(points, 0.004, "points") {
+                Err(PerceptionError::CloudTooLarge { extent_m, .. }) => {
+                    assert!(extent_m.is_infinite());
+                }
+                other => panic!("{other:?}"),
+            }
+        }
         assert!(
             voxel_downsample(&[], 0.004, "points")
                 .unwrap()
