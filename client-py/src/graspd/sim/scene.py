@@ -49,8 +49,8 @@ TABLE_TOP_Z = 0.0
 """Height of the table's top face in the world frame (m)."""
 
 _RING_SEGMENTS = 12
-# PyBullet builds a compound of at most 16 shapes (MAX_COMPOUND_COLLISION_SHAPES; more crash
-# it): a cup is 10 wall boxes, its bottom and 4 handle capsules.
+# A PyBullet compound holds at most 16 shapes (MAX_COMPOUND_COLLISION_SHAPES; a 17th crashes
+# the process): a cup is 10 wall boxes, its bottom and 4 handle capsules.
 _CUP_SEGMENTS = 10
 _HANDLE_SEGMENTS = 4
 
@@ -478,7 +478,8 @@ def _cup_shapes(cid: int, prim: Primitive, colour: Sequence[float]) -> tuple[int
     k = _CUP_SEGMENTS
     angles = 2.0 * np.pi * np.arange(k) / k
     middle = radius - wall / 2
-    # Each wall box spans its chord of the outer circle, so neighbours close the wall.
+    # The boxes' outer faces are the sides of the 10-gon around the outer circle, so
+    # neighbours meet at its corners and the wall is closed.
     half_wall = [wall / 2, radius * np.tan(np.pi / k), height / 2]
     kinds = [p.GEOM_BOX] * k + [p.GEOM_CYLINDER]
     half_extents = [half_wall] * k + [[0.0, 0.0, 0.0]]
@@ -489,7 +490,7 @@ def _cup_shapes(cid: int, prim: Primitive, colour: Sequence[float]) -> tuple[int
     orientations = [p.getQuaternionFromEuler([0.0, 0.0, t]) for t in angles] + [[0, 0, 0, 1]]
     handle_points = np.zeros((0, 3))
     if prim.handle:
-        # A half ring through the wall's +x side: radius a third of the height, tube 4-5 mm.
+        # A half ring on the wall's +x side: radius a third of the height, tube 3.8-5 mm.
         loop = height / 3
         tube = min(0.005, 0.6 * wall + 0.002)
         centre_x = radius

@@ -103,8 +103,12 @@ KEEP_WITHIN = 0.25
 """Clutter objects whose centre leaves |x|, |y| <= this (m) are taken out (as the evaluation)."""
 MANIFEST = "manifest.json"
 
-_HARD_NAME = re.compile(r"^hard@(\d+)/(\d{3})-")
-_CUP_NAME = re.compile(r"^cups@(\d+)/(\d{3})-")
+# The generated sets a training seed draws from: their names' prefix and their generator.
+_GENERATED: dict[ObjectSet, tuple[str, Callable[..., list[ObjectSpec]]]] = {
+    ObjectSet.HARD: ("hard", hard_set),
+    ObjectSet.CUPS: ("cups", cups),
+}
+_GENERATED_NAME = re.compile(r"^[a-z]+@(\d+)/(\d{3})-")
 _URDF_NAME = re.compile(r"^random_urdfs/(\d{3})$")
 
 
@@ -122,15 +126,12 @@ def _check_seed(seed: int, what: str) -> None:
 
 
 @functools.lru_cache(maxsize=16)
-def _training_hard_set(seed: int, count: int) -> tuple[ObjectSpec, ...]:
-    return tuple(dataclasses.replace(spec, name=f"hard@{seed}/" + spec.name.removeprefix("hard/"))
-                 for spec in hard_set(seed=seed, count=count))
-
-
-@functools.lru_cache(maxsize=16)
-def _training_cups(seed: int, count: int) -> tuple[ObjectSpec, ...]:
-    return tuple(dataclasses.replace(spec, name=f"cups@{seed}/" + spec.name.removeprefix("cups/"))
-                 for spec in cups(seed=seed, count=count))
+def _training_generated(kind: ObjectSet, seed: int, count: int) -> tuple[ObjectSpec, ...]:
+    """``count`` objects of a generated set for ``seed``, renamed ``<prefix>@<seed>/…``."""
+    prefix, generate = _GENERATED[kind]
+    return tuple(dataclasses.replace(spec, name=f"{prefix}@{seed}/"
+                                     + spec.name.removeprefix(f"{prefix}/"))
+                 for spec in generate(seed=seed, count=count))
 
 
 def check_training_spec(spec: ObjectSpec) -> ObjectSpec:
@@ -163,26 +164,17 @@ def check_training_spec(spec: ObjectSpec) -> ObjectSpec:
         if spec != random_urdfs([index])[0]:
             raise NotTrainingError(f"{spec.name}: not the stock random_urdfs/{index:03d} object")
         return spec
-    if spec.object_set is ObjectSet.HARD:
-        match = _HARD_NAME.match(spec.name)
-        if match is None:
-            raise NotTrainingError(f"{spec.name}: a hard-set object without a training seed "
-                                   "(training names are hard@<seed>/<index>-<kind>)")
+    if spec.object_set in _GENERATED:
+        prefix, generate = _GENERATED[spec.object_set]
+        match = _GENERATED_NAME.match(spec.name)
+        if match is None or not spec.name.startswith(f"{prefix}@"):
+            raise NotTrainingError(f"{spec.name}: a {prefix} object without a training seed "
+                                   f"(training names are {prefix}@<seed>/<index>-<kind>)")
         seed, index = int(match.group(1)), int(match.group(2))
-        _check_seed(seed, f"{spec.name}: hard-set seed")
-        generated = _training_hard_set(seed, max(index + 1, 100))[index]
-        if spec != generated:
-            raise NotTrainingError(f"{spec.name}: not what hard_set(seed={seed}) generates")
-        return spec
-    if spec.object_set is ObjectSet.CUPS:
-        match = _CUP_NAME.match(spec.name)
-        if match is None:
-            raise NotTrainingError(f"{spec.name}: a container without a training seed "
-                                   "(training names are cups@<seed>/<index>-<kind>)")
-        seed, index = int(match.group(1)), int(match.group(2))
-        _check_seed(seed, f"{spec.name}: cups seed")
-        if spec != _training_cups(seed, max(index + 1, 100))[index]:
-            raise NotTrainingError(f"{spec.name}: not what cups(seed={seed}) generates")
+        _check_seed(seed, f"{spec.name}: {prefix} seed")
+        if spec != _training_generated(spec.object_set, seed, max(index + 1, 100))[index]:
+            raise NotTrainingError(
+                f"{spec.name}: not what {generate.__name__}(seed={seed}) generates")
         return spec
     raise NotTrainingError(f"{spec.name}: the {spec.object_set.value} set is for evaluation only")
 
@@ -192,8 +184,9 @@ def training_specs(seed: int, *, hard_count: int = 200, cup_count: int = 0) -> l
     ``hard_set(seed=seed)`` and ``cup_count`` containers of ``cups(seed=seed)`` (``seed >=
     TRAIN_SEED_MIN``), every one checked."""
     _check_seed(seed, "seed")
-    specs = (random_urdfs(list(TRAIN_RANDOM_URDFS)) + list(_training_hard_set(seed, hard_count))
-             + list(_training_cups(seed, cup_count)))
+    specs = (random_urdfs(list(TRAIN_RANDOM_URDFS))
+             + list(_training_generated(ObjectSet.HARD, seed, hard_count))
+             + list(_training_generated(ObjectSet.CUPS, seed, cup_count)))
     return [check_training_spec(s) for s in specs]
 
 
