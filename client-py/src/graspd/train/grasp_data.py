@@ -108,7 +108,6 @@ _GENERATED: dict[ObjectSet, tuple[str, Callable[..., list[ObjectSpec]]]] = {
     ObjectSet.HARD: ("hard", hard_set),
     ObjectSet.CUPS: ("cups", cups),
 }
-_GENERATED_NAME = re.compile(r"^[a-z]+@(\d+)/(\d{3})-")
 _URDF_NAME = re.compile(r"^random_urdfs/(\d{3})$")
 
 
@@ -166,8 +165,8 @@ def check_training_spec(spec: ObjectSpec) -> ObjectSpec:
         return spec
     if spec.object_set in _GENERATED:
         prefix, generate = _GENERATED[spec.object_set]
-        match = _GENERATED_NAME.match(spec.name)
-        if match is None or not spec.name.startswith(f"{prefix}@"):
+        match = re.match(rf"^{prefix}@(\d+)/(\d{{3}})-", spec.name)
+        if match is None:
             raise NotTrainingError(f"{spec.name}: a {prefix} object without a training seed "
                                    f"(training names are {prefix}@<seed>/<index>-<kind>)")
         seed, index = int(match.group(1)), int(match.group(2))
