@@ -3,6 +3,9 @@ replicas behind HAProxy, Prometheus scraping each.
 
 - one client channel is balanced per call: each replica's own request counter holds a third of
   the calls, within 10 %;
+- PlanGrasps on full simulated D435 frames through the balancer, open loop: each replica serves
+  a third of them within 10 % (its own counter), nothing is lost, and the balancer's overhead is
+  measured against the same frame planned on a replica directly;
 - a robot registered through the balancer resolves on every replica at once and after all of
   them restart; a refused registration leaves no trace (the shared robot store);
 - under load, a replica killed mid-run: calls sent after the balancer has taken it out all
@@ -248,6 +251,69 @@ def test_one_channel_is_balanced_per_call(deployment: Deployment) -> None:
         assert abs(share - 1 / REPLICAS) <= 0.1 / REPLICAS, (
             f"replica {ip} served {share:.1%} of one channel's calls (even: "
             f"{1 / REPLICAS:.1%}): {served}")
+
+
+PLAN_RATE = 6.0
+"""PlanGrasps calls/s through the balancer: below one server's highest rate at p99 ≤ 150 ms (8/s
+on 2 cores, PROTOCOLS §5). Three replicas share the same cores, so this shows the balancer's
+share and overhead, not throughput."""
+PLAN_SECONDS = 20.0
+WORKSPACE = [[-0.25, -0.25, -0.02], [0.25, 0.25, 0.3]]
+
+
+def _planned(ip: str) -> float:
+    """PlanGrasps calls a replica has answered, whatever the code."""
+    return sum(_replica_counter(ip, "PlanGrasps").values())
+
+
+def test_plan_grasps_through_the_balancer_is_shared_evenly(deployment: Deployment) -> None:
+    if not LOAD_BIN.exists():
+        pytest.skip(f"{LOAD_BIN} not built (make release)")
+    from graspd.sim.frames import simulate_frame
+
+    replicas = deployment.wait_all_up()
+    # The balancer's overhead: one frame planned serially on a replica directly and through
+    # the balancer, interleaved, after a warm-up call each way.
+    frame = simulate_frame(seed=7, objects="700-999", clutter=5, rgb=False)
+    k = frame.intrinsics
+    request = {"depth": frame.depth_mm, "intrinsics": (k.fx, k.fy, k.cx, k.cy),
+               "world_from_camera": frame.world_from_camera, "workspace": WORKSPACE,
+               "max_grasps": 10}
+    seconds: dict[str, list[float]] = {"direct": [], "balancer": []}
+    with Client(replicas[0].grpc, timeout=30) as direct, Client(BALANCER, timeout=30) as balanced:
+        ways = {"direct": direct, "balancer": balanced}
+        for _ in range(2):
+            for client in ways.values():
+                client.plan_grasps(**request)
+        for _ in range(12):
+            for way, client in ways.items():
+                start = time.perf_counter()
+                assert client.plan_grasps(**request).grasps, f"no grasp planned ({way})"
+                seconds[way].append(time.perf_counter() - start)
+    medians = {way: float(np.median(s)) * 1e3 for way, s in seconds.items()}
+    time.sleep(1)
+    before = {r.name: _planned(r.ip) for r in replicas}
+    rows = _graspd_load(["--mix", "ik=0,plan=1,policy=0", "--rate", str(PLAN_RATE),
+                         "--duration", str(PLAN_SECONDS), "--connections", "1",
+                         "--max-in-flight", "64", "--timeout", "5"])()
+    time.sleep(1)
+    served = {r.name: _planned(r.ip) - before[r.name] for r in replicas}
+    (row,) = [r for r in rows if r["rpc"] == "PlanGrasps" and r["phase"] == "steady"]
+    report = {
+        "offered_rps": row["offered_rps"], "achieved_rps": row["achieved_rps"],
+        "calls": row["calls"], "ok": row["ok"], "errors": row["errors"],
+        "p50_ms": row["p50_ms"], "p99_ms": row["p99_ms"], "p999_ms": row["p999_ms"],
+        "served_by_replica": served,
+        "serial_median_ms": {way: round(m, 2) for way, m in medians.items()},
+        "balancer_overhead_ms": round(medians["balancer"] - medians["direct"], 2),
+    }
+    _record("plan_grasps_through_the_balancer", report)
+    assert row["errors"] == {}, f"PlanGrasps through the balancer failed: {row['errors']}"
+    assert row["ok"] == row["calls"] == sum(served.values()), (
+        f"calls sent, answered and served by the replicas differ: {report}")
+    even = row["calls"] / len(replicas)
+    assert all(abs(n - even) <= 0.1 * even for n in served.values()), (
+        f"replica shares not within 10 % of {even:.1f}: {served}")
 
 
 def _store_missing(replica: Replica, name: str) -> str:

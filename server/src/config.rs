@@ -117,6 +117,12 @@ fn default_heavy_limit() -> usize {
 /// The message size limit the service is designed for: large full-frame clouds fit.
 pub const DEFAULT_MAX_MESSAGE_BYTES: usize = 64 * 1024 * 1024;
 
+/// Default calls in flight ([`Config::concurrency_limit`]). A light call takes about 0.1 ms of
+/// a core, so 1024 calls in flight are about 50 ms of work at this machine's SolveIK peak
+/// (20 000 calls/s): a stall of the host of up to ~100 ms at half that rate is ridden out, and
+/// a sustained overload is still refused as soon as it passes the limit.
+pub const DEFAULT_CONCURRENCY_LIMIT: usize = 1024;
+
 /// Default rows of one batched policy forward pass ([`Config::policy_batch_rows`]).
 pub const DEFAULT_POLICY_BATCH_ROWS: usize = 256;
 
@@ -126,7 +132,7 @@ impl Default for Config {
             listen: SocketAddr::from(([0, 0, 0, 0], 50051)),
             metrics_listen: Some(SocketAddr::from(([0, 0, 0, 0], 9090))),
             max_message_bytes: DEFAULT_MAX_MESSAGE_BYTES,
-            concurrency_limit: 256,
+            concurrency_limit: DEFAULT_CONCURRENCY_LIMIT,
             heavy_concurrency_limit: default_heavy_limit(),
             limits: Limits::default(),
             request_timeout_secs: 30.0,

@@ -50,6 +50,11 @@ REFUSALS = {
 """The answers each fault kind may get; ``OK`` is never one of them. A malformed PlanGrasps may
 also be shed (``RESOURCE_EXHAUSTED``) before it is read, when the heavy-call limit is reached."""
 
+MAX_IN_FLIGHT = 1024
+"""Calls the load generator keeps in flight at most (the server's default ``concurrency_limit``):
+a call due past it is not sent and counts as an error (``IN_FLIGHT_CAP``), so the cap must hold
+what a host stall of tens of milliseconds leaves in flight at the soak's rate."""
+
 MAX_RSS_GROWTH = 0.05
 MAX_P99_DRIFT = 0.20
 
@@ -142,7 +147,7 @@ def run(mode: str, *, minutes: int, rate: float, mix: str, binary: Path, log_pat
         command = [str(load), "--target", server.address, "--server-pid",
                    str(server.process.pid), "--mix", mix, "--steps",
                    ",".join([str(rate)] * minutes), "--duration", str(step_seconds),
-                   "--timeout", "10", "--max-in-flight", "256", "--quiet"]
+                   "--timeout", "10", "--max-in-flight", str(MAX_IN_FLIGHT), "--quiet"]
         sys.stderr.write(f"soak {mode}: {' '.join(command)}\n")
         done = subprocess.run(command, capture_output=True, text=True, check=False)
         sys.stderr.write(done.stderr)
