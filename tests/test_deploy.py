@@ -309,9 +309,10 @@ def test_plan_grasps_through_the_balancer_is_shared_evenly(deployment: Deploymen
     }
     _record("plan_grasps_through_the_balancer", report)
     assert row["errors"] == {}, f"PlanGrasps through the balancer failed: {row['errors']}"
-    assert row["ok"] == row["calls"] == sum(served.values()), (
+    # graspd-load probes each RPC of its mix once before the run: one call more served.
+    assert row["ok"] == row["calls"] == sum(served.values()) - 1, (
         f"calls sent, answered and served by the replicas differ: {report}")
-    even = row["calls"] / len(replicas)
+    even = sum(served.values()) / len(replicas)
     assert all(abs(n - even) <= 0.1 * even for n in served.values()), (
         f"replica shares not within 10 % of {even:.1f}: {served}")
 
