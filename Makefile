@@ -13,7 +13,7 @@ export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export GRASPD_BIN ?= $(CURDIR)/target/debug/graspd
 CARGO ?= cargo
 
-.PHONY: help venv build release proto demo test test-rust test-python lint fmt fuzz bench bench-ik bench-plan bench-plan-instructions bench-rpc bench-policy bench-load soak train-policy rl-compare train-pick-policy grasp-data train-grasp-model clean deploy-up deploy-down deploy-test deploy-validate
+.PHONY: help venv build release proto demo test test-rust test-python lint fmt fuzz bench bench-ik bench-plan bench-plan-instructions bench-rpc bench-policy bench-load bench-overload soak train-policy rl-compare train-pick-policy grasp-data train-grasp-model clean deploy-up deploy-down deploy-test deploy-validate
 
 help:
 	@echo "make demo     start a server, query it, stop it"
@@ -31,6 +31,7 @@ help:
 	@echo "make deploy-test   compose from nothing: balancing, shared robots, kill and rolling restart under load"
 	@echo "make deploy-validate  Kubernetes manifests (offline schemas), compose and balancer checks"
 	@echo "make bench-load    open-loop load (SolveIK, StepPolicy, PlanGrasps) on a loopback server"
+	@echo "make bench-overload  PlanGrasps at 4x its sustained rate beside SolveIK (heavy_priority idle, normal)"
 	@echo "make soak          10-minute soaks: steady SolveIK, then valid calls mixed with faults"
 
 $(STAMP): client-py/requirements.txt client-py/pyproject.toml
@@ -164,6 +165,11 @@ bench-load: release
 	  --duration $(LOAD_DURATION); \
 	$(LOAD) --mix plan=1 --steps 4,6,8,10,12 --duration $(LOAD_PLAN_DURATION) --settle 3 \
 	  --max-in-flight 64 --timeout 5
+
+# Overload (README "Limits and cancellation"): PlanGrasps at 4x what one server sustains with
+# SolveIK beside it, a fresh release server a run, heavy_priority idle and normal interleaved.
+bench-overload: release
+	$(PY) -m graspd.bench_overload --rounds 2
 
 # Soaks (README "Load testing"): SOAK_MINUTES minutes each on a fresh release server, steady
 # SolveIK at half the peak rate, then valid calls mixed with malformed, oversized and

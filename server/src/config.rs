@@ -24,6 +24,19 @@ pub enum DeviceChoice {
     Cuda,
 }
 
+/// How the threads PlanGrasps computes on are scheduled against the rest of the server.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum HeavyPriority {
+    /// Linux's `SCHED_IDLE`: a plan runs on every core nothing else wants, and a light call
+    /// preempts it at once. In a container (a cgroup of its own) the plans yield to the
+    /// server's own light calls; on a shared host, to every busy process of the same group.
+    #[default]
+    Idle,
+    /// The same priority as the rest of the server.
+    Normal,
+}
+
 /// How log lines are written to stderr.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum, Default)]
 #[serde(rename_all = "lowercase")]
@@ -51,6 +64,8 @@ pub struct Config {
     /// milliseconds or more); more are refused with RESOURCE_EXHAUSTED, so a flood of them
     /// leaves the other cores to SolveIK and the policies. Default: the cores less one.
     pub heavy_concurrency_limit: usize,
+    /// How the threads PlanGrasps computes on are scheduled.
+    pub heavy_priority: HeavyPriority,
     /// What one call may cost.
     pub limits: Limits,
     /// Deadline of a unary call when the client sets none (a shorter client deadline wins).
@@ -134,6 +149,7 @@ impl Default for Config {
             max_message_bytes: DEFAULT_MAX_MESSAGE_BYTES,
             concurrency_limit: DEFAULT_CONCURRENCY_LIMIT,
             heavy_concurrency_limit: default_heavy_limit(),
+            heavy_priority: HeavyPriority::Idle,
             limits: Limits::default(),
             request_timeout_secs: 30.0,
             shutdown_grace_secs: 30.0,

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand};
-use graspd::config::{Config, DeviceChoice, LogFormat};
+use graspd::config::{Config, DeviceChoice, HeavyPriority, LogFormat};
 
 /// The process heap: jemalloc (feature `jemalloc`, on by default; see [`graspd::heap`]).
 #[cfg(feature = "jemalloc")]
@@ -57,6 +57,9 @@ struct ServeArgs {
     /// PlanGrasps and RegisterRobot calls served at once (default: the cores less one).
     #[arg(long, env = "GRASPD_HEAVY_CONCURRENCY_LIMIT")]
     heavy_concurrency_limit: Option<usize>,
+    /// How the threads PlanGrasps computes on are scheduled (default: idle).
+    #[arg(long, value_enum, env = "GRASPD_HEAVY_PRIORITY")]
+    heavy_priority: Option<HeavyPriority>,
     /// Points of a packed cloud.
     #[arg(long, env = "GRASPD_MAX_CLOUD_POINTS")]
     max_cloud_points: Option<usize>,
@@ -200,6 +203,7 @@ impl ServeArgs {
             max_message_bytes,
             concurrency_limit,
             heavy_concurrency_limit,
+            heavy_priority,
             request_timeout_secs,
             shutdown_grace_secs,
             models_dir,

@@ -22,6 +22,7 @@ use graspd_pipeline::{Pipeline, RobotRegistry, RobotStore};
 use crate::inspect::Inspector;
 use crate::learned::{self, ModelRegistry, ServedModels};
 use crate::rpc::call::{CallLayer, CallLimits, DURATION_SECONDS};
+use crate::rpc::heavy::HeavyPool;
 use crate::rpc::pb::grasp_planner_server::GraspPlannerServer;
 use crate::rpc::{Planner, pb};
 
@@ -333,7 +334,13 @@ fn planner(config: &Config) -> anyhow::Result<(Planner, Arc<Inspector>, Reloadab
         device,
         Some(config.grasp_model.clone()).filter(|n| !n.is_empty()),
     ));
-    let planner = Planner::new(Arc::clone(&served), pipeline.clone(), config.limits)
+    let heavy = HeavyPool::new(0, config.heavy_priority).context("the planner's threads")?;
+    tracing::info!(
+        threads = heavy.threads(),
+        priority = ?heavy.priority(),
+        "PlanGrasps computes on threads of its own"
+    );
+    let planner = Planner::new(Arc::clone(&served), pipeline.clone(), heavy, config.limits)
         .with_policy_batch_rows(config.policy_batch_rows);
     Ok((planner, inspector, (served, pipeline)))
 }

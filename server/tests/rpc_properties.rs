@@ -7,8 +7,10 @@
 use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
 
+use graspd::config::HeavyPriority;
 use graspd::learned::{ModelRegistry, ServedModels};
 use graspd::limits::Limits;
+use graspd::rpc::heavy::HeavyPool;
 use graspd::rpc::pb::grasp_planner_server::GraspPlanner;
 use graspd::rpc::{Planner, pb};
 use graspd_pipeline::{Pipeline, RobotRegistry, Scorers, Unobserved};
@@ -28,7 +30,8 @@ fn service() -> &'static (Planner, tokio::runtime::Runtime) {
         let registry = ModelRegistry::load_dir(&models_dir, tch::Device::Cpu);
         let pipeline = Pipeline::new(Arc::new(robots), Scorers::none(), Arc::new(Unobserved));
         let served = ServedModels::new(registry, models_dir, tch::Device::Cpu, None);
-        let planner = Planner::new(Arc::new(served), pipeline, Limits::default());
+        let heavy = HeavyPool::new(2, HeavyPriority::Normal).unwrap();
+        let planner = Planner::new(Arc::new(served), pipeline, heavy, Limits::default());
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)
             .enable_all()

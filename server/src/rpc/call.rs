@@ -21,8 +21,16 @@ use tonic::{Code, Status};
 use tower::{Layer, Service};
 
 /// Sets its flag when dropped: a handler future dropped (the client gone, the deadline passed)
-/// stops the work it handed to the blocking pool at the work's next check.
-struct CancelOnDrop(Arc<AtomicBool>);
+/// stops the work it handed off (to the blocking pool, or the heavy pool) at the work's next
+/// check.
+pub(super) struct CancelOnDrop(Arc<AtomicBool>);
+
+impl CancelOnDrop {
+    /// A guard that sets `flag` when dropped.
+    pub(super) const fn new(flag: Arc<AtomicBool>) -> Self {
+        Self(flag)
+    }
+}
 
 impl Drop for CancelOnDrop {
     fn drop(&mut self) {

@@ -12,8 +12,9 @@ use graspd_pipeline::{
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use tonic::Status;
 
-use super::call::{CallPermit, run_blocking};
+use super::call::CallPermit;
 use super::convert::{count, optional_isometry, pose};
+use super::heavy::HeavyPool;
 use super::pb;
 use super::pb::plan_grasps_request as wire;
 use super::status::{ApiError, invalid};
@@ -24,10 +25,11 @@ fn given<T: PartialEq + Default>(value: T) -> Option<T> {
     (value != T::default()).then_some(value)
 }
 
-/// PlanGrasps: the request parsed here, planned on the blocking pool (tens of milliseconds on a
-/// full frame), the answer converted back.
+/// PlanGrasps: the request parsed here, planned on the heavy pool (tens of milliseconds on a
+/// full frame, below the light calls' priority), the answer converted back.
 pub async fn plan_grasps(
     pipeline: &Pipeline,
+    heavy: &HeavyPool,
     limits: &Limits,
     request: pb::PlanGraspsRequest,
     permit: Option<CallPermit>,
@@ -35,11 +37,12 @@ pub async fn plan_grasps(
     check_size(&request, limits)?;
     let mut request = parse(request)?;
     let pipeline = pipeline.clone();
-    let out = run_blocking(permit, move |cancel| {
-        request.cancel = cancel;
-        pipeline.plan(request)
-    })
-    .await??;
+    let out = heavy
+        .run(permit, move |cancel| {
+            request.cancel = cancel;
+            pipeline.plan(request)
+        })
+        .await??;
     Ok(response(&out))
 }
 

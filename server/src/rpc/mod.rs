@@ -7,6 +7,7 @@
 pub mod call;
 pub mod convert;
 mod grasps;
+pub mod heavy;
 mod kinematics;
 mod policy;
 mod status;
@@ -20,6 +21,7 @@ use graspd_pipeline::{Pipeline, RobotRegistry};
 use crate::learned::{self, ModelKind, ServedModels};
 use crate::limits::Limits;
 use call::CallPermit;
+use heavy::HeavyPool;
 
 /// The generated protobuf and gRPC code of package `graspd.v1`.
 #[allow(
@@ -43,17 +45,25 @@ pub use status::{ApiError, invalid};
 pub struct Planner {
     models: Arc<ServedModels>,
     pipeline: Pipeline,
+    heavy: HeavyPool,
     limits: Limits,
     policy_batch_rows: usize,
 }
 
 impl Planner {
-    /// A planner serving these models, planning grasps through `pipeline`, refusing calls past
-    /// `limits`; StepPolicy calls are batched up to [`DEFAULT_POLICY_BATCH_ROWS`] rows a pass.
-    pub fn new(models: Arc<ServedModels>, pipeline: Pipeline, limits: Limits) -> Self {
+    /// A planner serving these models, planning grasps through `pipeline` on `heavy`'s threads,
+    /// refusing calls past `limits`; StepPolicy calls are batched up to
+    /// [`DEFAULT_POLICY_BATCH_ROWS`] rows a pass.
+    pub fn new(
+        models: Arc<ServedModels>,
+        pipeline: Pipeline,
+        heavy: HeavyPool,
+        limits: Limits,
+    ) -> Self {
         Self {
             models,
             pipeline,
+            heavy,
             limits,
             policy_batch_rows: crate::config::DEFAULT_POLICY_BATCH_ROWS,
         }
@@ -124,7 +134,14 @@ impl pb::grasp_planner_server::GraspPlanner for Planner {
     ) -> Result<Response<pb::PlanGraspsResponse>, Status> {
         let permit = CallPermit::of(&mut request);
         Ok(Response::new(
-            grasps::plan_grasps(&self.pipeline, &self.limits, request.into_inner(), permit).await?,
+            grasps::plan_grasps(
+                &self.pipeline,
+                &self.heavy,
+                &self.limits,
+                request.into_inner(),
+                permit,
+            )
+            .await?,
         ))
     }
 

@@ -144,6 +144,12 @@ impl From<tokio::task::JoinError> for ApiError {
     }
 }
 
+impl From<super::heavy::HeavyError> for ApiError {
+    fn from(err: super::heavy::HeavyError) -> Self {
+        internal(&err)
+    }
+}
+
 /// A broken invariant or a library failure: logged here, once, and answered INTERNAL.
 fn internal(err: &dyn std::fmt::Display) -> ApiError {
     tracing::error!(error = %err, "internal error");
