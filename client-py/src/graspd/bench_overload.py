@@ -4,11 +4,11 @@ latency and every refused plan must be answered at once.
 
 Each run starts a server with one ``--heavy-priority`` (``idle``, the default, and ``normal``,
 interleaved over ``--rounds``), then runs two ``graspd-load`` processes at once for
-``--seconds``: PlanGrasps at ``--plan-rate`` (default 32/s, 4× the 8/s ``make bench-load``
-sustains on a 2-core machine) on two connections, and SolveIK at ``--ik-rate`` (default 500/s) on
-one. One JSON row a run: SolveIK's p50/p99/p999 and errors, the plans served and refused, and
-how fast the refusals came back. The targets (issue 14): SolveIK p99 ≤ 5 ms, refusals ≤ 10 ms
-at p99; ``met`` says whether the run held both.
+``--seconds``: PlanGrasps at ``--plan-rate`` (default 48/s, 4× the 12/s at which ``make
+bench-load`` served every plan on a 2-core machine) on two connections, and SolveIK at
+``--ik-rate`` (default 500/s) on one. One JSON row a run: SolveIK's p50/p99/p999 and errors, the
+plans served and refused, and how fast the refusals came back. The targets: SolveIK p99 ≤ 5 ms,
+refusals ≤ 10 ms at p99; ``met`` says whether the run held both.
 
 ``python -m graspd.bench_overload [--rounds 2] [--seconds 20]`` (``make bench-overload``).
 """
@@ -104,7 +104,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--seconds", type=float, default=20.0)
-    parser.add_argument("--plan-rate", type=float, default=32.0)
+    parser.add_argument("--plan-rate", type=float, default=48.0)
     parser.add_argument("--ik-rate", type=float, default=500.0)
     parser.add_argument("--priorities", default="idle,normal",
                         help="--heavy-priority values, run in turn each round")
