@@ -60,9 +60,9 @@ pub struct Config {
     pub max_message_bytes: usize,
     /// Calls served at once across all connections; more are refused with RESOURCE_EXHAUSTED.
     pub concurrency_limit: usize,
-    /// PlanGrasps and RegisterRobot calls served at once (each takes a core for tens of
-    /// milliseconds or more); more are refused with RESOURCE_EXHAUSTED, so a flood of them
-    /// leaves the other cores to SolveIK and the policies. Default: the cores less one.
+    /// PlanGrasps and RegisterRobot calls served at once (each computes for tens of
+    /// milliseconds or more); more are refused with RESOURCE_EXHAUSTED at once, never queued.
+    /// Default: the cores less one.
     pub heavy_concurrency_limit: usize,
     /// How the threads PlanGrasps computes on are scheduled.
     pub heavy_priority: HeavyPriority,
@@ -132,10 +132,9 @@ fn default_heavy_limit() -> usize {
 /// The message size limit the service is designed for: large full-frame clouds fit.
 pub const DEFAULT_MAX_MESSAGE_BYTES: usize = 64 * 1024 * 1024;
 
-/// Default calls in flight ([`Config::concurrency_limit`]). A light call takes about 0.1 ms of
-/// a core, so 1024 calls in flight are about 50 ms of work at this machine's SolveIK peak
-/// (20 000 calls/s): a stall of the host of up to ~100 ms at half that rate is ridden out, and
-/// a sustained overload is still refused as soon as it passes the limit.
+/// Default calls in flight ([`Config::concurrency_limit`]): what arrives in 51 ms at 20 000
+/// calls/s or in 137 ms at 7 500, so a stall of the host shorter than that sheds nothing, and a
+/// sustained overload is still refused as soon as it passes the limit.
 pub const DEFAULT_CONCURRENCY_LIMIT: usize = 1024;
 
 /// Default rows of one batched policy forward pass ([`Config::policy_batch_rows`]).
