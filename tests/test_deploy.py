@@ -275,10 +275,7 @@ def test_plan_grasps_through_the_balancer_is_shared_evenly(deployment: Deploymen
     # The balancer's overhead: one frame planned serially on a replica directly and through
     # the balancer, interleaved, after a warm-up call each way.
     frame = simulate_frame(seed=7, objects="700-999", clutter=5, rgb=False)
-    k = frame.intrinsics
-    request = {"depth": frame.depth_mm, "intrinsics": (k.fx, k.fy, k.cx, k.cy),
-               "world_from_camera": frame.world_from_camera, "workspace": WORKSPACE,
-               "max_grasps": 10}
+    request = {**frame.plan_input(), "workspace": WORKSPACE, "max_grasps": 10}
     seconds: dict[str, list[float]] = {"direct": [], "balancer": []}
     with Client(replicas[0].grpc, timeout=30) as direct, Client(BALANCER, timeout=30) as balanced:
         ways = {"direct": direct, "balancer": balanced}

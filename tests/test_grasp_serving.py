@@ -39,10 +39,7 @@ def frame() -> DepthFrame:
 
 
 def _kwargs(frame: DepthFrame) -> dict[str, Any]:
-    k = frame.intrinsics
-    return {"depth": frame.depth_mm, "intrinsics": (k.fx, k.fy, k.cx, k.cy),
-            "world_from_camera": frame.world_from_camera, "workspace": WORKSPACE,
-            "max_grasps": 20, "seed": 5}
+    return {**frame.plan_input(), "workspace": WORKSPACE, "max_grasps": 20, "seed": 5}
 
 
 def test_list_models_shows_the_grasp_model_and_what_was_refused(client: Client) -> None:

@@ -83,7 +83,6 @@ def test_a_huge_chain_is_refused_at_once_and_registers_nothing() -> None:
 
 def test_heavy_calls_past_their_limit_are_refused_at_once_and_ik_is_served() -> None:
     frame = simulate_frame(seed=3, objects="700-999", clutter=4, rgb=False)
-    k = frame.intrinsics
     args = ["--heavy-concurrency-limit", "1"]
     with ServerProcess(args=args) as process, process.client(timeout=60) as c:
         pose = c.forward_kinematics("ur5e", np.full(6, 0.3))
@@ -91,8 +90,7 @@ def test_heavy_calls_past_their_limit_are_refused_at_once_and_ik_is_served() -> 
         def plan() -> tuple[str, float]:
             start = time.perf_counter()
             try:
-                c.plan_grasps(depth=frame.depth_mm, intrinsics=(k.fx, k.fy, k.cx, k.cy),
-                              world_from_camera=frame.world_from_camera)
+                c.plan_grasps(**frame.plan_input())
                 return "ok", time.perf_counter() - start
             except GraspdError as error:
                 busy = "heavy_concurrency_limit" in error.details
@@ -109,7 +107,6 @@ def test_heavy_calls_past_their_limit_are_refused_at_once_and_ik_is_served() -> 
         assert max(refused_s) < 1.0, refused_s
         # A client that retries while the server is busy gets every plan, one after another.
         with process.client(timeout=60, busy_retries=30) as patient, ThreadPoolExecutor(4) as pool:
-            kwargs = {"depth": frame.depth_mm, "intrinsics": (k.fx, k.fy, k.cx, k.cy),
-                      "world_from_camera": frame.world_from_camera}
-            results = list(pool.map(lambda _: patient.plan_grasps(**kwargs), range(4)))
+            request = frame.plan_input()
+            results = list(pool.map(lambda _: patient.plan_grasps(**request), range(4)))
         assert all(r.grasps for r in results)

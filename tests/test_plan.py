@@ -34,9 +34,7 @@ def client(server: ServerProcess) -> Iterator[Client]:
 
 
 def _depth_kwargs(frame: DepthFrame) -> dict[str, Any]:
-    k = frame.intrinsics
-    return {"depth": frame.depth_mm, "intrinsics": (k.fx, k.fy, k.cx, k.cy),
-            "world_from_camera": frame.world_from_camera, "workspace": WORKSPACE}
+    return {**frame.plan_input(), "workspace": WORKSPACE}
 
 
 def test_depth_and_cloud_give_ranked_grasps(client: Client, frame: DepthFrame) -> None:

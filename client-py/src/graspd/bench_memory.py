@@ -45,7 +45,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--binary", type=Path, default=REPO_ROOT / "target" / "release" / "graspd")
     args = parser.parse_args(argv)
     frame = simulate_frame(seed=3, objects="700-999", clutter=4, rgb=False)
-    k = frame.intrinsics
     rng = np.random.default_rng(0)
     at_limit = (rng.uniform(-0.3, 0.3, (LIMIT_POINTS, 3)) + np.array([0.0, 0.0, 0.8]))
     past_limit = np.zeros((LIMIT_POINTS + 600_000, 3), "<f4")
@@ -63,8 +62,7 @@ def main(argv: list[str] | None = None) -> int:
                 if j < 6:
                     client.solve_ik("ur5e", pose)
                 elif j < 8:
-                    client.plan_grasps(depth=frame.depth_mm, intrinsics=(k.fx, k.fy, k.cx, k.cy),
-                                       world_from_camera=frame.world_from_camera)
+                    client.plan_grasps(**frame.plan_input())
                 elif j == 8:
                     client.step_policy("grasp_lift", np.zeros(20))
                 else:

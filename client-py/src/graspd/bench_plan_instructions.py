@@ -61,12 +61,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=7)
     args = parser.parse_args(argv)
     frame = simulate_frame(seed=args.seed, objects="700-999", clutter=5, rgb=False)
-    k = frame.intrinsics
-    request: dict[str, Any] = {
-        "depth": frame.depth_mm, "intrinsics": (k.fx, k.fy, k.cx, k.cy),
-        "world_from_camera": frame.world_from_camera, "workspace": WORKSPACE,
-        "max_grasps": 10, "seed": args.seed,
-    }
+    request: dict[str, Any] = {**frame.plan_input(), "workspace": WORKSPACE, "max_grasps": 10,
+                               "seed": args.seed}
     for binary in args.binary:
         busy, grasps = instructions(binary, args.calls, request)
         idle, _ = instructions(binary, 0, request)

@@ -29,12 +29,10 @@ def _grasp_demo(client: Client, seed: int) -> None:
         _print(f"scene (seed {seed}): {names}")
         pose = sample_camera_pose(np.random.default_rng([seed, 1]))
         frame = SimulatedD435(scene.client_id).capture(pose, seed=seed)
-        k = frame.intrinsics
         _print(f"D435 frame: {frame.depth_mm.shape[1]}x{frame.depth_mm.shape[0]}, "
                f"{int(frame.valid.sum())} valid pixels")
-        result = client.plan_grasps(depth=frame.depth_mm, intrinsics=(k.fx, k.fy, k.cx, k.cy),
-                                    world_from_camera=frame.world_from_camera,
-                                    workspace=WORKSPACE, max_grasps=5, seed=seed)
+        result = client.plan_grasps(**frame.plan_input(), workspace=WORKSPACE, max_grasps=5,
+                                    seed=seed)
         total = sum(result.timings_ms.values())
         _print(f"PlanGrasps: {len(result.grasps)} grasps, {result.counts['objects']} objects, "
                f"{result.counts['sampled']} hand frames sampled, {total:.1f} ms in the server")

@@ -237,7 +237,6 @@ def run_scene(client: Any, specs: Sequence[Any], config: EvalConfig, scene_index
                              cleared=0)
         sigma = config.depth_scale_sigma if config.noise else 0.0
         camera = SimulatedD435(scene.client_id, options=D435Options(depth_scale_sigma=sigma))
-        k = camera.intrinsics
         outcomes: list[Outcome] = []
         attempt = 0
         while (stop := _stop(config, outcomes, len(scene.objects))) is None:
@@ -247,8 +246,7 @@ def run_scene(client: Any, specs: Sequence[Any], config: EvalConfig, scene_index
                                                                  attempt))
             try:
                 plan = client.plan_grasps(
-                    depth=frame.depth_mm, intrinsics=(k.fx, k.fy, k.cx, k.cy),
-                    world_from_camera=world_from_camera, workspace=WORKSPACE,
+                    **frame.plan_input(), workspace=WORKSPACE,
                     ranking=ranking, max_grasps=config.max_grasps,
                     seed=_seed(config.seed, scene_index, 4, attempt),
                     num_samples=config.num_samples,

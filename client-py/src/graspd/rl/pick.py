@@ -216,11 +216,9 @@ class ServerPlanner:
                  ) -> list[PlannedGrasp]:
         if frame is None:
             raise ValueError("ServerPlanner: plans from a depth frame, got none")
-        k = frame.intrinsics
         plan = self.client.plan_grasps(
-            depth=frame.depth_mm, intrinsics=(k.fx, k.fy, k.cx, k.cy),
-            world_from_camera=frame.world_from_camera, workspace=PLAN_WORKSPACE,
-            ranking=self.ranking, max_grasps=5, seed=seed, num_samples=self.num_samples)
+            **frame.plan_input(), workspace=PLAN_WORKSPACE, ranking=self.ranking, max_grasps=5,
+            seed=seed, num_samples=self.num_samples)
         return [PlannedGrasp(np.asarray(g.tcp_in_world, dtype=np.float64), float(g.width),
                              float(g.opening or MAX_WIDTH)) for g in plan.grasps]
 

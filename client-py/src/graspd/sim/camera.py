@@ -25,6 +25,7 @@ on leaves the per-pixel noise draws as they were.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TypedDict
 
 import numpy as np
 import numpy.typing as npt
@@ -38,6 +39,7 @@ __all__ = [
     "D435Options",
     "DepthFrame",
     "Intrinsics",
+    "PlanInput",
     "SimulatedD435",
     "depth_from_buffer",
     "depth_scale_factor",
@@ -112,6 +114,16 @@ def depth_scale_factor(seed: int, sigma: float) -> float:
 
 
 
+class PlanInput(TypedDict):
+    """A depth frame as :meth:`graspd.Client.plan_grasps` takes it:
+    ``client.plan_grasps(**frame.plan_input(), workspace=..., ...)``."""
+
+    depth: npt.NDArray[np.uint16]
+    intrinsics: tuple[float, float, float, float]
+    depth_scale: float
+    world_from_camera: FloatArray
+
+
 @dataclass
 class DepthFrame:
     """One simulated depth frame.
@@ -140,6 +152,13 @@ class DepthFrame:
     def valid(self) -> npt.NDArray[np.bool_]:
         """Mask of pixels that carry depth."""
         return self.depth_mm > 0
+
+    def plan_input(self) -> PlanInput:
+        """The frame as PlanGrasps input: the depth stream, its intrinsics and unit, and the
+        camera's pose."""
+        k = self.intrinsics
+        return {"depth": self.depth_mm, "intrinsics": (k.fx, k.fy, k.cx, k.cy),
+                "depth_scale": self.depth_unit, "world_from_camera": self.world_from_camera}
 
     def deproject(self) -> npt.NDArray[np.float32]:
         """Points (N×3 float32, camera optical frame) of the valid pixels, in row-major order."""
