@@ -340,8 +340,13 @@ fn planner(config: &Config) -> anyhow::Result<(Planner, Arc<Inspector>, Reloadab
         priority = ?heavy.priority(),
         "PlanGrasps computes on threads of its own"
     );
-    let planner = Planner::new(Arc::clone(&served), pipeline.clone(), heavy, config.limits)
-        .with_policy_batch_rows(config.policy_batch_rows);
+    let planner = Planner::new(
+        Arc::clone(&served),
+        pipeline.clone(),
+        Arc::new(heavy),
+        config.limits,
+    )
+    .with_policy_batch_rows(config.policy_batch_rows);
     Ok((planner, inspector, (served, pipeline)))
 }
 

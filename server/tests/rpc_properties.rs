@@ -30,7 +30,7 @@ fn service() -> &'static (Planner, tokio::runtime::Runtime) {
         let registry = ModelRegistry::load_dir(&models_dir, tch::Device::Cpu);
         let pipeline = Pipeline::new(Arc::new(robots), Scorers::none(), Arc::new(Unobserved));
         let served = ServedModels::new(registry, models_dir, tch::Device::Cpu, None);
-        let heavy = HeavyPool::new(2, HeavyPriority::Normal).unwrap();
+        let heavy = Arc::new(HeavyPool::new(2, HeavyPriority::Normal).unwrap());
         let planner = Planner::new(Arc::new(served), pipeline, heavy, Limits::default());
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)

@@ -22,9 +22,11 @@ use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
 
 use bytes::Bytes;
+use graspd::config::HeavyPriority;
 use graspd::learned::{ModelRegistry, ServedModels};
 use graspd::limits::Limits;
 use graspd::rpc::call::code_name;
+use graspd::rpc::heavy::HeavyPool;
 use graspd::rpc::pb::grasp_planner_server::GraspPlanner;
 use graspd::rpc::{Planner, pb};
 use graspd_pipeline::{Pipeline, RobotRegistry, Scorers, Unobserved};
@@ -80,6 +82,8 @@ pub fn limits() -> Limits {
 struct Service {
     planner: Planner,
     models: Arc<ServedModels>,
+    /// The plan threads every planner of the harness shares.
+    heavy: Arc<HeavyPool>,
     runtime: tokio::runtime::Runtime,
     /// A robots folder with the DH built-ins only, for RegisterRobot's fresh registries.
     scratch_robots: PathBuf,
@@ -101,7 +105,11 @@ fn service() -> &'static Service {
             None,
         ));
         let pipeline = Pipeline::new(Arc::new(robots), Scorers::none(), Arc::new(Unobserved));
-        let planner = Planner::new(Arc::clone(&models), pipeline, limits());
+        let heavy = Arc::new(
+            HeavyPool::new(1, HeavyPriority::Normal)
+                .unwrap_or_else(|err| unusable("the planner's threads", &err)),
+        );
+        let planner = Planner::new(Arc::clone(&models), pipeline, Arc::clone(&heavy), limits());
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()
@@ -111,6 +119,7 @@ fn service() -> &'static Service {
         Service {
             planner,
             models,
+            heavy,
             runtime,
             scratch_robots,
         }
@@ -323,7 +332,12 @@ async fn register_robot(
         unusable("the DH robots", &"they do not load");
     };
     let pipeline = Pipeline::new(Arc::new(robots), Scorers::none(), Arc::new(Unobserved));
-    let planner = Planner::new(Arc::clone(&service.models), pipeline, limits());
+    let planner = Planner::new(
+        Arc::clone(&service.models),
+        pipeline,
+        Arc::clone(&service.heavy),
+        limits(),
+    );
     let name = request.name.clone();
     let answer = answered(
         Rpc::RegisterRobot,

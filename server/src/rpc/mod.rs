@@ -45,19 +45,19 @@ pub use status::{ApiError, invalid};
 pub struct Planner {
     models: Arc<ServedModels>,
     pipeline: Pipeline,
-    heavy: HeavyPool,
+    heavy: Arc<HeavyPool>,
     limits: Limits,
     policy_batch_rows: usize,
 }
 
 impl Planner {
-    /// A planner serving these models, planning grasps through `pipeline` on `heavy`'s threads,
-    /// refusing calls past `limits`; StepPolicy calls are batched up to
-    /// [`DEFAULT_POLICY_BATCH_ROWS`] rows a pass.
+    /// A planner serving these models, planning grasps through `pipeline` on `heavy`'s threads
+    /// (a pool planners may share), refusing calls past `limits`; StepPolicy calls are batched
+    /// up to [`DEFAULT_POLICY_BATCH_ROWS`] rows a pass.
     pub fn new(
         models: Arc<ServedModels>,
         pipeline: Pipeline,
-        heavy: HeavyPool,
+        heavy: Arc<HeavyPool>,
         limits: Limits,
     ) -> Self {
         Self {
