@@ -511,6 +511,30 @@ mod tests {
         }
     }
 
+    #[tokio::test]
+    async fn a_heavy_call_gives_its_slot_back_before_its_answer_arrives() {
+        // A client that sends its next plan as soon as it has the last one's answer must be
+        // admitted: the pool's thread (SCHED_IDLE, preempted by any busy thread) releases the
+        // call's slots before it sends the answer, not after.
+        let heavy = Arc::new(Semaphore::new(1));
+        let calls = Arc::new(Semaphore::new(1));
+        let pool =
+            super::super::heavy::HeavyPool::new(1, crate::config::HeavyPriority::Idle).unwrap();
+        for round in 0..500 {
+            let permit = CallPermit(Arc::new(Permits {
+                _call: Arc::clone(&calls).try_acquire_owned().unwrap(),
+                _heavy: Some(Arc::clone(&heavy).try_acquire_owned().unwrap()),
+            }));
+            let answer = pool.run(Some(permit), move |_| round).await.unwrap();
+            assert_eq!(answer, round);
+            assert_eq!(
+                (heavy.available_permits(), calls.available_permits()),
+                (1, 1),
+                "round {round}: the answer arrived while its call still held its slots"
+            );
+        }
+    }
+
     #[test]
     fn parses_grpc_timeout() {
         let mut headers = http::HeaderMap::new();

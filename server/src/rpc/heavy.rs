@@ -80,7 +80,6 @@ impl HeavyPool {
         let _guard = CancelOnDrop::new(flag);
         let (answer, answered) = tokio::sync::oneshot::channel();
         self.pool.spawn(move || {
-            let _permit = permit;
             let outcome =
                 std::panic::catch_unwind(AssertUnwindSafe(|| work(cancel))).map_err(|panic| {
                     let text = panic
@@ -90,6 +89,10 @@ impl HeavyPool {
                         .unwrap_or_default();
                     HeavyError::Panicked(text)
                 });
+            // The slots are given back before the answer leaves: a client that sends its next
+            // call as soon as it has this answer must find them free, even when this thread
+            // (SCHED_IDLE) gets no more time until the busy cores are idle.
+            drop(permit);
             // The call may have gone: its answer is then dropped with nobody to read it.
             let _ = answer.send(outcome);
         });
