@@ -306,7 +306,8 @@ fn normalise(response: http::Response<Body>, max_message_bytes: usize) -> http::
 }
 
 /// Wraps the response body so the call is counted once, with the code from the trailers-only
-/// headers or from the trailers, and the permit is held until the last byte is sent.
+/// headers or from the trailers, and the permit is held until the body's last frame: it is given
+/// back as that frame is handed on, so a client's next call never finds it taken.
 fn observe(
     response: http::Response<Body>,
     method: String,
@@ -323,7 +324,7 @@ fn observe(
             code,
             counted_in_flight: permit.is_some(),
         }),
-        _permit: permit,
+        permit,
     };
     http::Response::from_parts(parts, Body::new(observed))
 }
@@ -351,7 +352,7 @@ impl Record {
 struct ObservedBody {
     inner: Body,
     record: Option<Record>,
-    _permit: Option<CallPermit>,
+    permit: Option<CallPermit>,
 }
 
 impl HttpBody for ObservedBody {
@@ -370,18 +371,21 @@ impl HttpBody for ObservedBody {
                     if let Some(record) = self.record.take() {
                         record.finish(code.unwrap_or(Code::Ok));
                     }
+                    self.permit = None;
                 }
             }
             Poll::Ready(Some(Err(_))) => {
                 if let Some(record) = self.record.take() {
                     record.finish(Code::Internal);
                 }
+                self.permit = None;
             }
             Poll::Ready(None) => {
                 if let Some(record) = self.record.take() {
                     let code = record.code.unwrap_or(Code::Ok);
                     record.finish(code);
                 }
+                self.permit = None;
             }
             Poll::Pending => {}
         }
