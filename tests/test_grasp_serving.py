@@ -73,8 +73,11 @@ def test_learned_scores_are_the_modules_answers_on_the_returned_features(
         expected = module(torch.from_numpy(features)).numpy()[:, 0]
     learned = np.array([g.learned for g in result.grasps])
     np.testing.assert_allclose(learned, expected, atol=1e-5)
-    np.testing.assert_allclose([g.rank for g in result.grasps], learned, atol=1e-7)
-    assert list(learned) == sorted(learned, reverse=True)
+    # The learned ranking orders by the model's probability times the analytic score.
+    rank = np.array([g.rank for g in result.grasps])
+    np.testing.assert_allclose(rank, learned * np.array([g.analytic for g in result.grasps]),
+                               atol=1e-6)
+    assert list(rank) == sorted(rank, reverse=True)
     # Feature 2592 is width / largest opening; the gripper reports the opening.
     assert result.gripper is not None
     np.testing.assert_allclose(features[:, 2592],

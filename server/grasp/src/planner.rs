@@ -242,11 +242,8 @@ pub fn plan(
         scorer,
         &mut stages,
     )?;
-    let scored = FullScore::new(scene, gripper, params.sampler.friction).front(
-        &candidates,
-        &ranked.order,
-        params,
-    );
+    let scored =
+        FullScore::new(scene, gripper, params.sampler.friction).front(&candidates, &ranked, params);
     stages.push(("quality", start.elapsed()));
 
     let start = Instant::now();
@@ -435,10 +432,11 @@ impl<'a> FullScore<'a> {
         )
     }
 
-    /// Full scores of the front of `order`: the first `max(4 × max_grasps, 32)`. Analytic
-    /// ranking re-sorts them by the full score (ties to the lower index); the others keep
-    /// their order.
-    fn front(&self, candidates: &[Candidate], order: &[usize], params: &PlanParams) -> Vec<Scored> {
+    /// Full scores of the front of the ranked order: the first `max(4 × max_grasps, 32)`.
+    /// Analytic ranking re-sorts them by the full score (ties to the lower index), learned
+    /// ranking by [`learned_rank`] (ties keep the model's order); random keeps its order.
+    fn front(&self, candidates: &[Candidate], ranked: &Ranked, params: &PlanParams) -> Vec<Scored> {
+        let order = &ranked.order;
         let front = order.len().min(params.max_grasps.saturating_mul(4).max(32));
         let mut scored: Vec<Scored> = order
             .iter()
@@ -452,15 +450,32 @@ impl<'a> FullScore<'a> {
                 })
             })
             .collect();
-        if params.ranking == Ranking::Analytic {
-            scored.sort_by(|a, b| {
+        match params.ranking {
+            Ranking::Analytic => scored.sort_by(|a, b| {
                 b.analytic
                     .total_cmp(&a.analytic)
                     .then(a.index.cmp(&b.index))
-            });
+            }),
+            Ranking::Learned => {
+                let rank = |s: &Scored| {
+                    learned_rank(ranked.learned.get(s.index).copied().flatten(), s.analytic)
+                };
+                // Stable: equal ranks keep the model's order.
+                scored.sort_by(|a, b| rank(b).total_cmp(&rank(a)));
+            }
+            Ranking::Random => {}
         }
         scored
     }
+}
+
+/// What the learned ranking orders by: the model's success probability times the full analytic
+/// score, both in [0, 1]. The model picks the front from the pre-score's; the analytic factor
+/// then breaks its confidence where the geometry disagrees (on the training objects' clutter
+/// scenes the model alone ranked wide pinches of low, flat objects, whose contacts have no
+/// force closure, above narrower grasps that held).
+fn learned_rank(learned: Option<f32>, analytic: f32) -> f32 {
+    learned.unwrap_or(0.0) * analytic
 }
 
 /// The returned grasps: the `kept` entries of `scored` (positions, best first) with their
@@ -486,7 +501,7 @@ fn assemble(
             let learned = learned.get(index).copied().flatten();
             let rank = match ranking {
                 Ranking::Analytic => analytic,
-                Ranking::Learned => learned.unwrap_or(0.0),
+                Ranking::Learned => learned_rank(learned, analytic),
                 Ranking::Random => 1.0 - position as f32 / n,
             };
             let candidate = candidates.get(index)?;
@@ -628,27 +643,31 @@ mod tests {
             ranking: Ranking::Learned,
             ..PlanParams::default()
         };
+        let gripper = Gripper::franka_hand();
         assert_eq!(
-            plan(&scene, &Gripper::franka_hand(), &params, &camera(), None).unwrap_err(),
+            plan(&scene, &gripper, &params, &camera(), None).unwrap_err(),
             PlanError::NoScorer
         );
-        let plan = plan(
-            &scene,
-            &Gripper::franka_hand(),
-            &params,
-            &camera(),
-            Some(&Fixed),
-        )
-        .unwrap();
-        let heights: Vec<f32> = plan
-            .grasps
-            .iter()
-            .map(|g| g.candidate.world_from_grasp.translation.z)
-            .collect();
-        for pair in heights.windows(2) {
-            assert!(pair[0] <= pair[1] + 1e-6, "{heights:?}");
+        let learned = plan(&scene, &gripper, &params, &camera(), Some(&Fixed)).unwrap();
+        assert!(!learned.grasps.is_empty());
+        for g in &learned.grasps {
+            let score = g
+                .learned
+                .expect("every returned grasp was scored by the model");
+            assert!((g.rank - score * g.analytic).abs() < 1e-6, "{g:?}");
         }
-        assert!(plan.grasps.iter().all(|g| g.learned.is_some()));
+        for pair in learned.grasps.windows(2) {
+            assert!(pair[0].rank >= pair[1].rank);
+        }
+        // The model's scores change what the analytic order alone would return.
+        let analytic = plan(&scene, &gripper, &PlanParams::default(), &camera(), None).unwrap();
+        let poses = |p: &Planning| -> Vec<_> {
+            p.grasps
+                .iter()
+                .map(|g| g.candidate.world_from_grasp)
+                .collect()
+        };
+        assert_ne!(poses(&learned), poses(&analytic));
     }
 
     #[test]

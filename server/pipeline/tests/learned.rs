@@ -81,7 +81,8 @@ fn served_and_exported_features_are_the_same_values() {
         assert!(seen.iter().any(|row| row == features));
         let learned = grasp.grasp.learned.expect("learned score");
         assert_eq!(learned, model(features));
-        assert_eq!(grasp.grasp.rank, learned);
+        // The learned ranking orders by the model's probability times the analytic score.
+        assert_eq!(grasp.grasp.rank, learned * grasp.grasp.analytic);
     }
     for pair in out.grasps.windows(2) {
         assert!(pair[0].grasp.rank >= pair[1].grasp.rank);
