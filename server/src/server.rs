@@ -337,7 +337,7 @@ fn planner(config: &Config) -> anyhow::Result<(Planner, Arc<Inspector>, Reloadab
     let heavy = HeavyPool::new(0, config.heavy_priority).context("the planner's threads")?;
     tracing::info!(
         threads = heavy.threads(),
-        priority = ?heavy.priority(),
+        priority = ?config.heavy_priority,
         "PlanGrasps computes on threads of its own"
     );
     let planner = Planner::new(

@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from graspd.process import REPO_ROOT, ServerProcess
+from graspd.process import REPO_ROOT, ServerProcess, load_generator
 
 __all__ = ["IK_P99_MS", "REFUSAL_P99_MS", "main", "summarise"]
 
@@ -79,9 +79,7 @@ def _rows(text: str) -> list[dict[str, Any]]:
 def run(priority: str, round_: int, *, binary: Path, plan_rate: float, ik_rate: float,
         seconds: float) -> dict[str, Any]:
     """One run on a fresh server with ``--heavy-priority priority``."""
-    load = binary.parent / "graspd-load"
-    if not load.exists():
-        raise FileNotFoundError(f"{load} not found: build it with `make release`")
+    load = load_generator(binary)
     log = REPO_ROOT / "target" / f"overload-{priority}-{round_}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
     with ServerProcess(binary=binary, log_path=log,

@@ -14,7 +14,7 @@ from typing import Unpack
 
 from graspd.client import Client, ClientOptions
 
-__all__ = ["ServerProcess", "default_binary", "free_port"]
+__all__ = ["ServerProcess", "default_binary", "free_port", "load_generator"]
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 
@@ -34,6 +34,14 @@ def default_binary() -> Path:
     release = REPO_ROOT / "target" / "release" / "graspd"
     debug = REPO_ROOT / "target" / "debug" / "graspd"
     return release if release.exists() and not debug.exists() else debug
+
+
+def load_generator(binary: Path) -> Path:
+    """The ``graspd-load`` built beside the server ``binary``; ``FileNotFoundError`` without it."""
+    load = binary.parent / "graspd-load"
+    if not load.exists():
+        raise FileNotFoundError(f"{load} not found: build it with `make release`")
+    return load
 
 
 class ServerProcess:

@@ -26,7 +26,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from graspd.process import REPO_ROOT, ServerProcess
+from graspd.process import REPO_ROOT, ServerProcess, load_generator
 
 __all__ = ["MODES", "main", "summarise"]
 
@@ -138,9 +138,7 @@ def run(mode: str, *, minutes: int, rate: float, mix: str, binary: Path, log_pat
         step_seconds: float = 60.0) -> dict[str, Any]:
     """One soak on a fresh server started from ``binary``, loaded by the ``graspd-load`` beside
     it; the summary of :func:`summarise`."""
-    load = binary.parent / "graspd-load"
-    if not load.exists():
-        raise FileNotFoundError(f"{load} not found: build it with `make release`")
+    load = load_generator(binary)
     with ServerProcess(binary=binary, args=["--log-level", "warn"],
                        log_path=log_path) as server:
         assert server.process is not None

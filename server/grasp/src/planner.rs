@@ -471,9 +471,8 @@ impl<'a> FullScore<'a> {
 
 /// What the learned ranking orders by: the model's success probability times the full analytic
 /// score, both in [0, 1]. The model picks the front from the pre-score's; the analytic factor
-/// then breaks its confidence where the geometry disagrees (on the training objects' clutter
-/// scenes the model alone ranked wide pinches of low, flat objects, whose contacts have no
-/// force closure, above narrower grasps that held).
+/// then lowers a grasp the model is sure of where the geometry disagrees (a wide pinch of a low,
+/// flat object whose contacts have no force closure).
 fn learned_rank(learned: Option<f32>, analytic: f32) -> f32 {
     learned.unwrap_or(0.0) * analytic
 }

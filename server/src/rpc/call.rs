@@ -25,23 +25,38 @@ use tower::{Layer, Service};
 /// check.
 pub(super) struct CancelOnDrop(Arc<AtomicBool>);
 
-impl CancelOnDrop {
-    /// A guard that sets `flag` when dropped.
-    pub(super) const fn new(flag: Arc<AtomicBool>) -> Self {
-        Self(flag)
-    }
-}
-
 impl Drop for CancelOnDrop {
     fn drop(&mut self) {
         self.0.store(true, std::sync::atomic::Ordering::Relaxed);
     }
 }
 
+/// A call's `work` made ready to hand off to another pool: the guard the call's future keeps
+/// (dropping it cancels the token `work` is given), and the job to run there. The job gives the
+/// call's slots (`permit`, see [`CallPermit`]) back as soon as `work` returns, before its answer
+/// can reach the client, so a client that sends its next call on that answer finds them free
+/// however long the pool's thread then waits for a core.
+pub(super) fn hand_off<T, F>(
+    permit: Option<CallPermit>,
+    work: F,
+) -> (CancelOnDrop, impl FnOnce() -> T + Send + 'static)
+where
+    F: FnOnce(Cancel) -> T + Send + 'static,
+    T: Send + 'static,
+{
+    let (cancel, flag) = Cancel::new();
+    let job = move || {
+        let answer = work(cancel);
+        drop(permit);
+        answer
+    };
+    (CancelOnDrop(flag), job)
+}
+
 /// Runs a call's `work` on the blocking pool with the call's cancellation token, which is
 /// cancelled when the call's future is dropped (the client gone, the deadline passed); `work`
-/// should stop at its next check of it. The call's slots (`permit`, see [`CallPermit`]) stay
-/// taken until `work` returns.
+/// should stop at its next check of it. The call's slots stay taken until `work` returns
+/// ([`hand_off`]).
 ///
 /// # Errors
 /// The pool's join error when `work` panicked or the runtime is shutting down.
@@ -53,13 +68,8 @@ where
     F: FnOnce(Cancel) -> T + Send + 'static,
     T: Send + 'static,
 {
-    let (cancel, flag) = Cancel::new();
-    let _guard = CancelOnDrop(flag);
-    tokio::task::spawn_blocking(move || {
-        let _permit = permit;
-        work(cancel)
-    })
-    .await
+    let (_guard, job) = hand_off(permit, work);
+    tokio::task::spawn_blocking(job).await
 }
 
 /// An admitted call's slots: its permit of the global pool, and of the heavy pool for a heavy
@@ -355,6 +365,17 @@ struct ObservedBody {
     permit: Option<CallPermit>,
 }
 
+impl ObservedBody {
+    /// The body's last frame is being handed on: the call is counted with `code` (once) and
+    /// its slots are given back.
+    fn last_frame(&mut self, code: Code) {
+        if let Some(record) = self.record.take() {
+            record.finish(code);
+        }
+        self.permit = None;
+    }
+}
+
 impl HttpBody for ObservedBody {
     type Data = bytes::Bytes;
     type Error = Status;
@@ -367,25 +388,18 @@ impl HttpBody for ObservedBody {
         match &polled {
             Poll::Ready(Some(Ok(frame))) => {
                 if let Some(trailers) = frame.trailers_ref() {
-                    let code = Status::from_header_map(trailers).map(|status| status.code());
-                    if let Some(record) = self.record.take() {
-                        record.finish(code.unwrap_or(Code::Ok));
-                    }
-                    self.permit = None;
+                    let code = Status::from_header_map(trailers).map_or(Code::Ok, |s| s.code());
+                    self.last_frame(code);
                 }
             }
-            Poll::Ready(Some(Err(_))) => {
-                if let Some(record) = self.record.take() {
-                    record.finish(Code::Internal);
-                }
-                self.permit = None;
-            }
+            Poll::Ready(Some(Err(_))) => self.last_frame(Code::Internal),
             Poll::Ready(None) => {
-                if let Some(record) = self.record.take() {
-                    let code = record.code.unwrap_or(Code::Ok);
-                    record.finish(code);
-                }
-                self.permit = None;
+                let code = self
+                    .record
+                    .as_ref()
+                    .and_then(|r| r.code)
+                    .unwrap_or(Code::Ok);
+                self.last_frame(code);
             }
             Poll::Pending => {}
         }

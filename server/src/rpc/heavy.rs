@@ -9,7 +9,7 @@ use std::panic::AssertUnwindSafe;
 
 use graspd_perception::Cancel;
 
-use super::call::{CallPermit, CancelOnDrop};
+use super::call::{CallPermit, hand_off};
 use crate::config::HeavyPriority;
 
 /// A heavy call's work that could not answer.
@@ -27,7 +27,6 @@ pub enum HeavyError {
 #[derive(Debug)]
 pub struct HeavyPool {
     pool: rayon::ThreadPool,
-    priority: HeavyPriority,
 }
 
 impl HeavyPool {
@@ -49,19 +48,13 @@ impl HeavyPool {
                 }
             })
             .build()?;
-        Ok(Self { pool, priority })
+        Ok(Self { pool })
     }
 
     /// Threads of the pool.
     #[must_use]
     pub fn threads(&self) -> usize {
         self.pool.current_num_threads()
-    }
-
-    /// The threads' scheduling priority.
-    #[must_use]
-    pub const fn priority(&self) -> HeavyPriority {
-        self.priority
     }
 
     /// Runs `work` on the pool with the call's cancellation token, which is cancelled when the
@@ -76,23 +69,17 @@ impl HeavyPool {
         F: FnOnce(Cancel) -> T + Send + 'static,
         T: Send + 'static,
     {
-        let (cancel, flag) = Cancel::new();
-        let _guard = CancelOnDrop::new(flag);
+        let (_guard, job) = hand_off(permit, work);
         let (answer, answered) = tokio::sync::oneshot::channel();
         self.pool.spawn(move || {
-            let outcome =
-                std::panic::catch_unwind(AssertUnwindSafe(|| work(cancel))).map_err(|panic| {
-                    let text = panic
-                        .downcast_ref::<&str>()
-                        .map(|s| (*s).to_owned())
-                        .or_else(|| panic.downcast_ref::<String>().cloned())
-                        .unwrap_or_default();
-                    HeavyError::Panicked(text)
-                });
-            // The slots are given back before the answer leaves: a client that sends its next
-            // call as soon as it has this answer must find them free, even when this thread
-            // (SCHED_IDLE) gets no more time until the busy cores are idle.
-            drop(permit);
+            let outcome = std::panic::catch_unwind(AssertUnwindSafe(job)).map_err(|panic| {
+                let text = panic
+                    .downcast_ref::<&str>()
+                    .map(|s| (*s).to_owned())
+                    .or_else(|| panic.downcast_ref::<String>().cloned())
+                    .unwrap_or_default();
+                HeavyError::Panicked(text)
+            });
             // The call may have gone: its answer is then dropped with nobody to read it.
             let _ = answer.send(outcome);
         });
