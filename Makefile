@@ -82,13 +82,16 @@ fmt: $(STAMP)
 # with an RSS limit and a per-input timeout; new inputs go to fuzz/target/corpus (the committed
 # fuzz/corpus seeds it and stays as it is), crashes to fuzz/artifacts/<target>/, logs to
 # fuzz/target/logs/. Ends with each target's executions, exec/s and peak RSS, and fails if any
-# target crashed. cargo-fuzz needs a nightly toolchain: without one, the stable corpus test runs
-# instead (what `make test` and CI run of the fuzzing).
+# target crashed. Each run's executions are appended to $(FUZZ_LEDGER) (commit it), and the
+# totals over every run recorded there are printed (python -m graspd.fuzz_ledger). cargo-fuzz
+# needs a nightly toolchain: without one, the stable corpus test runs instead (what `make test`
+# and CI run of the fuzzing).
 FUZZ_SECONDS ?= 60
 FUZZ_TARGETS ?= urdf perception sampler ik rpc_requests
 FUZZ_SANITIZER ?= none
 FUZZ_RSS_MB ?= 2048
 FUZZ_TIMEOUT ?= 10
+FUZZ_LEDGER := fuzz/executions.jsonl
 fuzz: $(STAMP)
 	@if ! rustup run nightly rustc --version >/dev/null 2>&1; then \
 	  echo "make fuzz: no nightly toolchain, which cargo-fuzz needs; running the stable corpus"; \
@@ -108,8 +111,12 @@ fuzz: $(STAMP)
 	  stat() { grep -o "stat::$$1: *[0-9]*" fuzz/target/logs/$$t.log | grep -o '[0-9]*$$' | tail -1; }; \
 	  summary="$$summary$$(printf '%-14s %12s %10s %8s' $$t "$$(stat number_of_executed_units)" \
 	    "$$(stat average_exec_per_sec)" "$$(stat peak_rss_mb)")\n"; \
+	  $(PY) -m graspd.fuzz_ledger record --ledger $(FUZZ_LEDGER) --target $$t \
+	    --log fuzz/target/logs/$$t.log >/dev/null \
+	    || echo "$$t: no statistics in its log, not recorded in $(FUZZ_LEDGER)"; \
 	done; \
 	printf '%-14s %12s %10s %8s\n' target executions exec/s "RSS MB"; printf "$$summary"; \
+	echo "over every run recorded in $(FUZZ_LEDGER):"; $(PY) -m graspd.fuzz_ledger totals --ledger $(FUZZ_LEDGER); \
 	if [ -n "$$failed" ]; then \
 	  echo "crashed or failed:$$failed (inputs in fuzz/artifacts/<target>/, logs in fuzz/target/logs/)"; \
 	  exit 1; \
