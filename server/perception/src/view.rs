@@ -97,8 +97,12 @@ pub fn virtual_view(
         return None;
     }
     let mut focal = (count as f32 / area).sqrt();
-    let size = |focal: f32| span.map(|s| (s * focal + 0.5).floor() as usize + 1);
-    while size(focal)[0] * size(focal)[1] > MAX_VIRTUAL_PIXELS {
+    // An area so small that the focal length overflows gives no view (nor a grid of usize::MAX).
+    if !focal.is_finite() {
+        return None;
+    }
+    let size = |focal: f32| span.map(|s| ((s * focal + 0.5).floor() as usize).saturating_add(1));
+    while size(focal)[0].saturating_mul(size(focal)[1]) > MAX_VIRTUAL_PIXELS {
         focal *= 0.5;
     }
     let [width, height] = size(focal);
