@@ -108,12 +108,10 @@ fuzz: $(STAMP)
 	    target/corpus/$$t corpus/$$t -- -max_total_time=$(FUZZ_SECONDS) \
 	    -rss_limit_mb=$(FUZZ_RSS_MB) -timeout=$(FUZZ_TIMEOUT) -print_final_stats=1) \
 	    > fuzz/target/logs/$$t.log 2>&1 || failed="$$failed $$t"; \
-	  stat() { grep -o "stat::$$1: *[0-9]*" fuzz/target/logs/$$t.log | grep -o '[0-9]*$$' | tail -1; }; \
-	  summary="$$summary$$(printf '%-14s %12s %10s %8s' $$t "$$(stat number_of_executed_units)" \
-	    "$$(stat average_exec_per_sec)" "$$(stat peak_rss_mb)")\n"; \
-	  $(PY) -m graspd.fuzz_ledger record --ledger $(FUZZ_LEDGER) --target $$t \
-	    --log fuzz/target/logs/$$t.log >/dev/null \
-	    || echo "$$t: no statistics in its log, not recorded in $(FUZZ_LEDGER)"; \
+	  row=$$($(PY) -m graspd.fuzz_ledger record --ledger $(FUZZ_LEDGER) --target $$t \
+	    --log fuzz/target/logs/$$t.log) \
+	    || row="$$t: no statistics in its log, not recorded in $(FUZZ_LEDGER)"; \
+	  summary="$$summary$$row\n"; \
 	done; \
 	printf '%-14s %12s %10s %8s\n' target executions exec/s "RSS MB"; printf "$$summary"; \
 	echo "over every run recorded in $(FUZZ_LEDGER):"; $(PY) -m graspd.fuzz_ledger totals --ledger $(FUZZ_LEDGER); \

@@ -101,7 +101,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m graspd.fuzz_ledger", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
-    rec = sub.add_parser("record", help="append one run's row, read from its log")
+    rec = sub.add_parser("record", help="append one run's row, read from its log, and print it "
+                                         "(target, executions, exec/s, peak RSS MB)")
     rec.add_argument("--target", required=True)
     rec.add_argument("--log", type=Path, required=True)
     rec.add_argument("--ledger", type=Path, default=Path("fuzz/executions.jsonl"))
@@ -121,7 +122,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.ledger.parent.mkdir(parents=True, exist_ok=True)
         with args.ledger.open("a") as f:
             f.write(json.dumps(row) + "\n")
-        print(json.dumps(row))
+        rss = "" if run.peak_rss_mb is None else run.peak_rss_mb
+        print(f"{run.target:<14} {run.executions:>12} {run.exec_per_s:>10} {rss:>8}")
         return 0
     summed = totals(_read(args.ledger))
     print(f"{'target':<14} {'executions':>12} {'runs':>5} {'crashed':>8}  goal {args.goal:,}")
