@@ -47,6 +47,8 @@ def test_a_run_cut_off_counts_its_last_status_line() -> None:
 
 def test_a_crash_is_marked_and_a_log_without_statistics_refused() -> None:
     assert parse_log("urdf", CRASHED.splitlines()).crashed
+    slow = "Test unit written to artifacts/sampler/slow-unit-4310c5f4"
+    assert not parse_log("sampler", [*FINISHED.splitlines(), slow]).crashed
     with pytest.raises(ValueError, match="urdf: the log has no libFuzzer statistics"):
         parse_log("urdf", ["cargo build failed"])
 

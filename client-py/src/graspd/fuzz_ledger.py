@@ -40,7 +40,7 @@ class Run:
     peak_rss_mb: int | None
     #: The run printed its final statistics (it was not cut off).
     finished: bool
-    #: It found a crash, a leak, a timeout or ran out of memory.
+    #: It found a crash, a leak, a timeout or ran out of memory (a slow unit alone is none).
     crashed: bool
 
 
@@ -57,7 +57,7 @@ def parse_log(target: str, lines: Iterable[str]) -> Run:
             stats[m.group(1)] = int(m.group(2))
         elif m := _STATUS.match(line):
             last = (int(m.group(1)), int(m.group(2)), int(m.group(3)) if m.group(3) else None)
-        if any(mark in line for mark in _CRASH):
+        if any(mark in line for mark in _CRASH) and "slow-unit-" not in line:
             crashed = True
     if "number_of_executed_units" in stats:
         return Run(target, stats["number_of_executed_units"], stats.get("average_exec_per_sec", 0),
